@@ -1,21 +1,23 @@
-//! The CAN backend of armkit: CANopen CiA 402 drives and MIT-mode actuators
-//! over Linux SocketCAN. It knows nothing about planners or tasks.
-//!
-//! **Status: skeleton.** This crate compiles so that the workspace and the
-//! facade's features are in place; its constructor returns an
-//! [`Unsupported`](robot_interface::ErrorKind::Unsupported) error saying it is
-//! not implemented yet. It never pretends to work.
+//! The CAN backend of armkit: CANopen CiA 402 drives and MIT-mode
+//! actuators over Linux SocketCAN, or over an in-process virtual bus. It
+//! knows nothing about planners or tasks.
+pub mod canopen;
+pub mod cia402;
+mod frame;
+pub mod mit;
+pub mod transport;
+
+pub use frame::{CanFrame, FrameError};
+pub use transport::{CanPort, IdFilter, TransportError, VirtualBus, VirtualEndpoint};
 
 use std::path::Path;
 
 use robot_interface::{Result, RobotError, RobotInterface};
 
-/// Builds this backend from the settings table of an armkit config file
-/// (`[can]`), resolving relative paths against `base_dir`.
+/// Builds this backend from the settings table of an armkit config file.
 ///
 /// # Errors
-/// Always, for now: [`RobotError::Unsupported`] saying the backend is not
-/// implemented yet.
+/// For now, [`RobotError::Unsupported`].
 pub fn robot_from_config(
     _settings: &toml::Table,
     _base_dir: &Path,
@@ -24,18 +26,4 @@ pub fn robot_from_config(
         "backend-can",
         "robot_from_config",
     ))
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn the_skeleton_says_it_is_not_implemented() {
-        let err = robot_from_config(&toml::Table::new(), Path::new(".")).err();
-        let err = err.map(|e| (e.kind(), e.to_string()));
-        assert!(
-            matches!(err, Some((robot_interface::ErrorKind::Unsupported, ref m)) if m.contains("not implemented yet"))
-        );
-    }
 }

@@ -1,0 +1,110 @@
+//! [`SocketCanPort`]: a Linux SocketCAN raw socket (`can0`, `vcan0`) on tokio.
+
+use std::time::Duration;
+
+use async_trait::async_trait;
+use socketcan::{EmbeddedFrame, Id, SocketOptions, StandardId};
+
+use super::{CanPort, IdFilter, TransportError};
+use crate::frame::CanFrame;
+
+/// SocketCAN's flag bits that mark extended and remote frames; filters
+/// include them in the mask so that only standard data frames pass.
+const EFF_RTR_FLAGS: u32 = 0x8000_0000 | 0x4000_0000;
+
+/// A raw CAN socket on a Linux interface, through `socketcan`'s tokio
+/// wrapper.
+///
+/// Like every raw socket it receives the other sockets' frames on the same
+/// interface (the kernel loops them back locally), never its own, so several
+/// ports on `vcan0` behave like endpoints of one bus. Extended-id, remote
+/// and error frames are dropped.
+#[derive(Debug)]
+pub struct SocketCanPort {
+    name: String,
+    socket: socketcan::tokio::CanSocket,
+}
+
+impl SocketCanPort {
+    /// Opens interface `interface`. Needs a tokio runtime with I/O enabled.
+    ///
+    /// # Errors
+    /// [`TransportError::NoSuchInterface`] naming the interface if it does
+    /// not exist or cannot be bound (no CAN support in the kernel, no rights).
+    pub fn open(interface: &str) -> Result<Self, TransportError> {
+        let socket = socketcan::tokio::CanSocket::open(interface).map_err(|e| {
+            TransportError::NoSuchInterface {
+                interface: interface.to_owned(),
+                detail: e.to_string(),
+            }
+        })?;
+        Ok(Self {
+            name: interface.to_owned(),
+            socket,
+        })
+    }
+
+    fn io(&self, e: impl std::fmt::Display) -> TransportError {
+        TransportError::Io {
+            port: self.name.clone(),
+            detail: e.to_string(),
+        }
+    }
+}
+
+fn convert(frame: &socketcan::CanFrame) -> Option<CanFrame> {
+    if frame.is_remote_frame() {
+        return None;
+    }
+    match (frame, frame.id()) {
+        (socketcan::CanFrame::Data(_), Id::Standard(id)) => {
+            CanFrame::new(id.as_raw(), frame.data()).ok()
+        }
+        _ => None,
+    }
+}
+
+#[async_trait]
+impl CanPort for SocketCanPort {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    async fn send(&self, frame: CanFrame) -> Result<(), TransportError> {
+        let id = StandardId::new(frame.id()).ok_or_else(|| self.io("id above 0x7FF"))?;
+        let f = socketcan::CanFrame::new(id, frame.data())
+            .ok_or_else(|| self.io("frame longer than 8 bytes"))?;
+        self.socket.write_frame(f).await.map_err(|e| self.io(e))
+    }
+
+    async fn recv(&self, timeout: Duration) -> Result<CanFrame, TransportError> {
+        let deadline = tokio::time::Instant::now() + timeout;
+        loop {
+            match tokio::time::timeout_at(deadline, self.socket.read_frame()).await {
+                Err(_) => {
+                    return Err(TransportError::Timeout {
+                        port: self.name.clone(),
+                        waited: timeout,
+                    });
+                }
+                Ok(Err(e)) => return Err(self.io(e)),
+                Ok(Ok(f)) => {
+                    if let Some(f) = convert(&f) {
+                        return Ok(f);
+                    }
+                }
+            }
+        }
+    }
+
+    fn set_filters(&self, filters: &[IdFilter]) -> Result<(), TransportError> {
+        if filters.is_empty() {
+            return self.socket.set_filter_accept_all().map_err(|e| self.io(e));
+        }
+        let raw: Vec<(u32, u32)> = filters
+            .iter()
+            .map(|f| (u32::from(f.id), u32::from(f.mask) | EFF_RTR_FLAGS))
+            .collect();
+        self.socket.set_filters(&raw).map_err(|e| self.io(e))
+    }
+}
