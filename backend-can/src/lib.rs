@@ -3,6 +3,7 @@
 //! knows nothing about planners or tasks.
 pub mod canopen;
 pub mod cia402;
+pub mod emulator;
 mod frame;
 pub mod mit;
 pub mod transport;
