@@ -17,7 +17,7 @@ pub use nmt::{
 };
 pub use pdo::{PdoEntry, PdoMap, PdoValue, configure_pdo};
 pub use sdo::{
-    ObjectDictionary, SdoAddr, SdoClient, SdoError, SdoProgress, SdoServer, abort_frame,
+    ObjectDictionary, SdoAddr, SdoClient, SdoError, SdoOp, SdoProgress, SdoServer, abort_frame,
     abort_meaning, download_request, upload_request,
 };
 
