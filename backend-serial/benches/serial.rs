@@ -1,1 +1,2 @@
+//! Benchmark of the serial backend (filled in below).
 fn main() {}

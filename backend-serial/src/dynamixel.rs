@@ -241,7 +241,9 @@ impl Packet {
 #[non_exhaustive]
 pub enum DecodeError {
     /// The CRC did not match: the bytes were corrupted on the wire.
-    #[error("CRC mismatch in a packet from id {id}: received 0x{received:04X}, computed 0x{computed:04X}")]
+    #[error(
+        "CRC mismatch in a packet from id {id}: received 0x{received:04X}, computed 0x{computed:04X}"
+    )]
     Crc {
         /// The id the corrupt packet claimed.
         id: u8,
@@ -312,7 +314,7 @@ impl Decoder {
     /// The next whole packet, an error for a corrupt one, or `None` until
     /// more bytes arrive.
     pub fn next_packet(&mut self) -> Option<Result<Packet, DecodeError>> {
-        loop {
+        {
             let data = &self.buf[self.start..];
             let Some(p) = find_header(data) else {
                 // Keep a possible partial header at the end.
@@ -349,11 +351,11 @@ impl Decoder {
             let instruction = data[7];
             let params = unstuff(&data[8..total - 2]);
             self.start += total;
-            return Some(Ok(Packet {
+            Some(Ok(Packet {
                 id,
                 instruction,
                 params,
-            }));
+            }))
         }
     }
 }

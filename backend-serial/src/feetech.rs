@@ -104,7 +104,11 @@ pub fn sign_magnitude_encode(v: i32, sign_bit: u32) -> u16 {
 /// Decodes a sign-magnitude value with the sign at bit `sign_bit`.
 pub fn sign_magnitude_decode(raw: u16, sign_bit: u32) -> i32 {
     let mag = i32::from(raw & ((1u16 << sign_bit) - 1));
-    if raw & (1 << sign_bit) != 0 { -mag } else { mag }
+    if raw & (1 << sign_bit) != 0 {
+        -mag
+    } else {
+        mag
+    }
 }
 
 /// The checksum: `~(sum of id, length, instruction and params) & 0xFF`.
@@ -189,7 +193,9 @@ impl Packet {
 #[non_exhaustive]
 pub enum DecodeError {
     /// The checksum did not match.
-    #[error("checksum mismatch in a packet from id {id}: received 0x{received:02X}, computed 0x{computed:02X}")]
+    #[error(
+        "checksum mismatch in a packet from id {id}: received 0x{received:02X}, computed 0x{computed:02X}"
+    )]
     Checksum {
         /// The id the corrupt packet claimed.
         id: u8,
