@@ -286,7 +286,9 @@ fn bad(detail: impl Into<String>) -> RobotError {
 fn ms(v: Option<u64>, default: Duration, what: &str) -> Result<Duration> {
     match v {
         None => Ok(default),
-        Some(0) => Err(bad(format!("{what} is 0; expected a positive number of milliseconds"))),
+        Some(0) => Err(bad(format!(
+            "{what} is 0; expected a positive number of milliseconds"
+        ))),
         Some(v) => Ok(Duration::from_millis(v)),
     }
 }
@@ -304,7 +306,11 @@ fn limits_of(name: &str, raw: RawLimits, model: Option<&JointSpec>) -> Result<Jo
         kind: model.map_or(JointKind::Revolute, |m| m.kind),
         lower: pick(raw.lower, model.map(|m| m.lower), "lower")?,
         upper: pick(raw.upper, model.map(|m| m.upper), "upper")?,
-        max_velocity: pick(raw.max_velocity, model.map(|m| m.max_velocity), "max_velocity")?,
+        max_velocity: pick(
+            raw.max_velocity,
+            model.map(|m| m.max_velocity),
+            "max_velocity",
+        )?,
         max_acceleration: pick(
             raw.max_acceleration,
             model.map(|m| m.max_acceleration),
@@ -331,23 +337,37 @@ impl CanSettings {
         let protocol = match raw.protocol.as_deref().unwrap_or("cia402") {
             "cia402" => Protocol::Cia402,
             "mit" => Protocol::Mit,
-            other => return Err(bad(format!("protocol `{other}`; expected `cia402` or `mit`"))),
+            other => {
+                return Err(bad(format!(
+                    "protocol `{other}`; expected `cia402` or `mit`"
+                )));
+            }
         };
-        let interface = raw
-            .interface
-            .ok_or_else(|| bad("no `interface`: give a SocketCAN interface such as `can0`, or `virtual`"))?;
+        let interface = raw.interface.ok_or_else(|| {
+            bad("no `interface`: give a SocketCAN interface such as `can0`, or `virtual`")
+        })?;
         let d = Timing::default();
         let cycle = match raw.cycle_ms {
             None => d.cycle,
-            Some(c) if c.is_finite() && (0.1..=1000.0).contains(&c) => Duration::from_secs_f64(c / 1000.0),
+            Some(c) if c.is_finite() && (0.1..=1000.0).contains(&c) => {
+                Duration::from_secs_f64(c / 1000.0)
+            }
             Some(c) => return Err(bad(format!("cycle_ms is {c}; expected 0.1 to 1000"))),
         };
         let timing = Timing {
             cycle,
             heartbeat: ms(raw.heartbeat_ms, d.heartbeat, "heartbeat_ms")?,
-            heartbeat_timeout: ms(raw.heartbeat_timeout_ms, d.heartbeat_timeout, "heartbeat_timeout_ms")?,
+            heartbeat_timeout: ms(
+                raw.heartbeat_timeout_ms,
+                d.heartbeat_timeout,
+                "heartbeat_timeout_ms",
+            )?,
             sdo_timeout: ms(raw.sdo_timeout_ms, d.sdo_timeout, "sdo_timeout_ms")?,
-            transition_timeout: ms(raw.transition_timeout_ms, d.transition_timeout, "transition_timeout_ms")?,
+            transition_timeout: ms(
+                raw.transition_timeout_ms,
+                d.transition_timeout,
+                "transition_timeout_ms",
+            )?,
             reply_timeout: ms(raw.reply_timeout_ms, d.reply_timeout, "reply_timeout_ms")?,
         };
         if timing.heartbeat.as_millis() > u128::from(u16::MAX) {
@@ -367,10 +387,14 @@ impl CanSettings {
                 let tick = e.tick_ms.unwrap_or(1.0);
                 let margin = e.limit_margin.unwrap_or(dflt.limit_margin);
                 if !(tick.is_finite() && (0.1..=100.0).contains(&tick)) {
-                    return Err(bad(format!("emulator.tick_ms is {tick}; expected 0.1 to 100")));
+                    return Err(bad(format!(
+                        "emulator.tick_ms is {tick}; expected 0.1 to 100"
+                    )));
                 }
                 if !(margin.is_finite() && margin >= 1.0) {
-                    return Err(bad(format!("emulator.limit_margin is {margin}; expected >= 1")));
+                    return Err(bad(format!(
+                        "emulator.limit_margin is {margin}; expected >= 1"
+                    )));
                 }
                 Some(EmulatorSettings {
                     tick: Duration::from_secs_f64(tick / 1000.0),
@@ -383,7 +407,9 @@ impl CanSettings {
             None => None,
         };
         if raw.joints.is_empty() {
-            return Err(bad("no [[can.joints]]: list one per arm joint, base to tip"));
+            return Err(bad(
+                "no [[can.joints]]: list one per arm joint, base to tip",
+            ));
         }
         if let Some(m) = &urdf_model
             && m.dof() != raw.joints.len()
@@ -422,8 +448,10 @@ impl CanSettings {
             };
             match protocol {
                 Protocol::Cia402 => {
-                    let j: RawCia402Joint = t.try_into().map_err(|e| bad(format!("joints[{i}]: {e}")))?;
-                    let node = crate::canopen::check_node_id(j.node).map_err(|e| bad(format!("joint `{}`: {e}", j.name)))?;
+                    let j: RawCia402Joint =
+                        t.try_into().map_err(|e| bad(format!("joints[{i}]: {e}")))?;
+                    let node = crate::canopen::check_node_id(j.node)
+                        .map_err(|e| bad(format!("joint `{}`: {e}", j.name)))?;
                     claim(u16::from(node), format!("joint `{}`", j.name))?;
                     let spec = spec_and_name(
                         &j.name,
@@ -458,7 +486,8 @@ impl CanSettings {
                     specs.push(spec);
                 }
                 Protocol::Mit => {
-                    let j: RawMitJoint = t.try_into().map_err(|e| bad(format!("joints[{i}]: {e}")))?;
+                    let j: RawMitJoint =
+                        t.try_into().map_err(|e| bad(format!("joints[{i}]: {e}")))?;
                     let model = MitModel::from_name(&j.model).ok_or_else(|| {
                         bad(format!(
                             "joint `{}`: motor model `{}`; expected one of {}",
@@ -468,7 +497,10 @@ impl CanSettings {
                         ))
                     })?;
                     if j.id == 0 || j.id > 0x7FF {
-                        return Err(bad(format!("joint `{}`: id {} is outside 1..=0x7FF", j.name, j.id)));
+                        return Err(bad(format!(
+                            "joint `{}`: id {} is outside 1..=0x7FF",
+                            j.name, j.id
+                        )));
                     }
                     let reply_id = j.reply_id.unwrap_or(j.id + 0x10);
                     claim(j.id, format!("joint `{}`", j.name))?;
@@ -482,7 +514,10 @@ impl CanSettings {
                         )));
                     }
                     if j.sign != 1 && j.sign != -1 {
-                        return Err(bad(format!("joint `{}`: sign is {}; expected 1 or -1", j.name, j.sign)));
+                        return Err(bad(format!(
+                            "joint `{}`: sign is {}; expected 1 or -1",
+                            j.name, j.sign
+                        )));
                     }
                     let spec = spec_and_name(
                         &j.name,
@@ -547,7 +582,8 @@ impl CanSettings {
                 if protocol == Protocol::Mit {
                     return Err(bad("[can.gripper] is supported for CiA 402 arms only"));
                 }
-                let node = crate::canopen::check_node_id(g.node).map_err(|e| bad(format!("gripper: {e}")))?;
+                let node = crate::canopen::check_node_id(g.node)
+                    .map_err(|e| bad(format!("gripper: {e}")))?;
                 claim(u16::from(node), "the gripper".into())?;
                 let from = urdf_model.as_ref().and_then(|m| m.gripper.clone());
                 let pick = |v: Option<f64>, f: Option<f64>, what: &str| {
@@ -561,7 +597,8 @@ impl CanSettings {
                     max_force: pick(g.max_force, from.as_ref().map(|s| s.max_force), "max_force")?,
                     max_speed: pick(g.max_speed, from.as_ref().map(|s| s.max_speed), "max_speed")?,
                 };
-                let units = Units::linear(g.counts_per_m, 1, 0).map_err(|e| bad(format!("gripper: {e}")))?;
+                let units = Units::linear(g.counts_per_m, 1, 0)
+                    .map_err(|e| bad(format!("gripper: {e}")))?;
                 model = model.with_gripper(spec);
                 Some(GripperAxis { node, units })
             }
@@ -612,11 +649,23 @@ mod tests {
         let ok = parse(&format!("interface = \"virtual\"\n{JOINT}")).unwrap();
         assert_eq!(ok.model.dof(), 1);
         assert_eq!(ok.cia402_joints[0].node, 1);
-        let dup = parse(&format!("interface = \"virtual\"\n{JOINT}{}", JOINT.replace("j1", "j2"))).unwrap_err();
+        let dup = parse(&format!(
+            "interface = \"virtual\"\n{JOINT}{}",
+            JOINT.replace("j1", "j2")
+        ))
+        .unwrap_err();
         assert!(dup.to_string().contains("uses id 1"), "{dup}");
-        let bad_node = parse(&format!("interface = \"virtual\"\n{}", JOINT.replace("node = 1", "node = 200"))).unwrap_err();
+        let bad_node = parse(&format!(
+            "interface = \"virtual\"\n{}",
+            JOINT.replace("node = 1", "node = 200")
+        ))
+        .unwrap_err();
         assert!(bad_node.to_string().contains("200"), "{bad_node}");
-        let no_limit = parse(&format!("interface = \"virtual\"\n{}", JOINT.replace("lower = -1.0", ""))).unwrap_err();
+        let no_limit = parse(&format!(
+            "interface = \"virtual\"\n{}",
+            JOINT.replace("lower = -1.0", "")
+        ))
+        .unwrap_err();
         assert!(no_limit.to_string().contains("lower"), "{no_limit}");
         let unknown = parse(&format!("interface = \"virtual\"\nbogus = 1\n{JOINT}")).unwrap_err();
         assert!(unknown.to_string().contains("bogus"), "{unknown}");

@@ -28,7 +28,10 @@ use robot_interface::{Result, RobotInterface};
 /// # Errors
 /// [`RobotError::Configuration`](robot_interface::RobotError::Configuration)
 /// for a bad or incomplete section (see [`config`]).
-pub fn robot_from_config(settings: &toml::Table, base_dir: &Path) -> Result<Box<dyn RobotInterface>> {
+pub fn robot_from_config(
+    settings: &toml::Table,
+    base_dir: &Path,
+) -> Result<Box<dyn RobotInterface>> {
     let settings = CanSettings::from_toml(settings, base_dir)?;
     let bus = BusSpec::from_interface(&settings.interface);
     Ok(match settings.protocol {

@@ -308,7 +308,10 @@ impl CanOpenMaster {
     pub async fn read_u16(&self, node: u8, index: u16, sub: u8) -> Result<u16, SdoError> {
         let addr = SdoAddr::new(index, sub);
         let v = self.sdo_upload(node, addr).await?;
-        let b: [u8; 2] = v.as_slice().try_into().map_err(|_| length_error(node, addr, 2, v.len()))?;
+        let b: [u8; 2] = v
+            .as_slice()
+            .try_into()
+            .map_err(|_| length_error(node, addr, 2, v.len()))?;
         Ok(u16::from_le_bytes(b))
     }
 
@@ -319,7 +322,10 @@ impl CanOpenMaster {
     pub async fn read_u32(&self, node: u8, index: u16, sub: u8) -> Result<u32, SdoError> {
         let addr = SdoAddr::new(index, sub);
         let v = self.sdo_upload(node, addr).await?;
-        let b: [u8; 4] = v.as_slice().try_into().map_err(|_| length_error(node, addr, 4, v.len()))?;
+        let b: [u8; 4] = v
+            .as_slice()
+            .try_into()
+            .map_err(|_| length_error(node, addr, 4, v.len()))?;
         Ok(u32::from_le_bytes(b))
     }
 
@@ -363,13 +369,21 @@ impl CanOpenMaster {
             op: c.op(),
             detail: e.to_string(),
         };
-        self.port.send(first).await.map_err(|e| transport(&client, e))?;
+        self.port
+            .send(first)
+            .await
+            .map_err(|e| transport(&client, e))?;
         let timeout = self.timing.sdo_timeout;
         loop {
             let reply = match tokio::time::timeout(timeout, rx.recv()).await {
                 Ok(Some(f)) => f,
                 Ok(None) => {
-                    return Err(transport(&client, TransportError::Closed { port: self.port.name().to_owned() }));
+                    return Err(transport(
+                        &client,
+                        TransportError::Closed {
+                            port: self.port.name().to_owned(),
+                        },
+                    ));
                 }
                 Err(_) => {
                     // Tell the server to give up, as CiA 301 asks (0x05040000).
@@ -378,7 +392,9 @@ impl CanOpenMaster {
                 }
             };
             match client.on_frame(&reply)? {
-                Some(SdoProgress::Send(f)) => self.port.send(f).await.map_err(|e| transport(&client, e))?,
+                Some(SdoProgress::Send(f)) => {
+                    self.port.send(f).await.map_err(|e| transport(&client, e))?
+                }
                 Some(SdoProgress::Done(v)) => return Ok(v),
                 None => {}
             }
@@ -457,7 +473,11 @@ fn dispatch(shared: &Shared, frame: &CanFrame) {
         cob::EMCY => match Emcy::decode(frame.data()) {
             Some(e) if e.is_reset() => {}
             Some(e) => {
-                let label = view.nodes.get(&node).map(|n| n.label.clone()).unwrap_or_default();
+                let label = view
+                    .nodes
+                    .get(&node)
+                    .map(|n| n.label.clone())
+                    .unwrap_or_default();
                 tracing::warn!(node, code = e.code, "EMCY from {label}: {}", e.meaning());
                 view.faults.push(NodeFault {
                     node,
@@ -483,7 +503,8 @@ fn check_heartbeats(shared: &Shared, timeout: Duration) -> bool {
     for (id, n) in view.nodes.iter_mut() {
         if n.watch_heartbeat
             && !n.lost
-            && n.last_heartbeat.is_some_and(|t| now.duration_since(t) > timeout)
+            && n.last_heartbeat
+                .is_some_and(|t| now.duration_since(t) > timeout)
         {
             n.lost = true;
             lost.push((*id, n.label.clone()));
@@ -494,14 +515,18 @@ fn check_heartbeats(shared: &Shared, timeout: Duration) -> bool {
         view.faults.push(NodeFault {
             node: *node,
             code: None,
-            message: format!("heartbeat lost: silent for more than {} ms", timeout.as_millis()),
+            message: format!(
+                "heartbeat lost: silent for more than {} ms",
+                timeout.as_millis()
+            ),
         });
     }
     !lost.is_empty()
 }
 
 async fn receive_loop(port: Arc<dyn CanPort>, shared: Arc<Shared>, timing: MasterTiming) {
-    let poll = (timing.heartbeat_timeout / 4).clamp(Duration::from_millis(1), Duration::from_millis(50));
+    let poll =
+        (timing.heartbeat_timeout / 4).clamp(Duration::from_millis(1), Duration::from_millis(50));
     loop {
         let mut changed = match port.recv(poll).await {
             Ok(frame) => {
@@ -557,10 +582,18 @@ mod tests {
         other.send_now(rpdo1_frame(1, 0, 0)); // an RPDO is not for the master
         other.send_now(CanFrame::new(0x181, &[0x27, 0x06, 1, 0, 0, 0]).unwrap());
         let got = m
-            .wait_until(Duration::from_secs(1), |v| (v.nodes[&1].tpdo_count == 1).then_some(v.ignored))
+            .wait_until(Duration::from_secs(1), |v| {
+                (v.nodes[&1].tpdo_count == 1).then_some(v.ignored)
+            })
             .await
             .unwrap();
-        assert_eq!(got, IgnoredFrames { bad_dlc: 2, unknown_id: 3 });
+        assert_eq!(
+            got,
+            IgnoredFrames {
+                bad_dlc: 2,
+                unknown_id: 3
+            }
+        );
         assert_eq!(m.view().nodes[&1].position, Some(1));
     }
 }

@@ -124,7 +124,10 @@ impl CanArm {
     /// [`RobotError::Configuration`] if the settings are for MIT actuators.
     pub fn new(settings: CanSettings, bus: BusSpec) -> Result<Self> {
         if settings.protocol != Protocol::Cia402 {
-            return Err(RobotError::config("[can]", "CanArm drives CiA 402 joints; use MitArm for protocol = \"mit\""));
+            return Err(RobotError::config(
+                "[can]",
+                "CanArm drives CiA 402 joints; use MitArm for protocol = \"mit\"",
+            ));
         }
         let model = settings.model.clone();
         let joints = settings
@@ -139,13 +142,17 @@ impl CanArm {
                 max_acceleration: spec.max_acceleration,
             })
             .collect();
-        let gripper = settings.gripper.as_ref().zip(model.gripper.as_ref()).map(|(g, spec)| Axis {
-            node: g.node,
-            label: format!("node {} (gripper)", g.node),
-            units: g.units,
-            max_velocity: spec.max_speed,
-            max_acceleration: spec.max_speed * 10.0,
-        });
+        let gripper = settings
+            .gripper
+            .as_ref()
+            .zip(model.gripper.as_ref())
+            .map(|(g, spec)| Axis {
+                node: g.node,
+                label: format!("node {} (gripper)", g.node),
+                units: g.units,
+                max_velocity: spec.max_speed,
+                max_acceleration: spec.max_speed * 10.0,
+            });
         Ok(Self {
             model,
             settings,
@@ -228,14 +235,20 @@ impl CanArm {
             .faults
             .iter()
             .map(|f| Fault {
-                source: view.nodes.get(&f.node).map_or_else(|| format!("node {}", f.node), |n| n.label.clone()),
+                source: view
+                    .nodes
+                    .get(&f.node)
+                    .map_or_else(|| format!("node {}", f.node), |n| n.label.clone()),
                 code: f.code.map(u32::from),
                 message: f.message.clone(),
             })
             .collect();
         for (node, n) in &view.nodes {
             if let Some(s) = n.statusword
-                && matches!(State::from_statusword(s), State::Fault | State::FaultReactionActive)
+                && matches!(
+                    State::from_statusword(s),
+                    State::Fault | State::FaultReactionActive
+                )
                 && !view.faults.iter().any(|f| f.node == *node)
             {
                 out.push(Fault {
@@ -273,13 +286,15 @@ impl CanArm {
             .zip(target.as_slice())
             .zip(&self.model.joints)
             .map(|((a, &q), spec)| {
-                a.units.to_counts(q).ok_or_else(|| RobotError::LimitViolation {
-                    joint: spec.name.clone(),
-                    quantity: format!("{what} ({})", spec.unit()),
-                    value: q,
-                    limit: if q < 0.0 { spec.lower } else { spec.upper },
-                    detail: format!("{} cannot represent it in 32-bit counts", a.label),
-                })
+                a.units
+                    .to_counts(q)
+                    .ok_or_else(|| RobotError::LimitViolation {
+                        joint: spec.name.clone(),
+                        quantity: format!("{what} ({})", spec.unit()),
+                        value: q,
+                        limit: if q < 0.0 { spec.lower } else { spec.upper },
+                        detail: format!("{} cannot represent it in 32-bit counts", a.label),
+                    })
             })
             .collect()
     }
@@ -291,7 +306,9 @@ impl CanArm {
     }
 
     async fn statusword(&self, m: &CanOpenMaster, a: &Axis) -> Result<u16> {
-        m.read_u16(a.node, obj::STATUSWORD, 0).await.map_err(|e| sdo_error(&a.label, e))
+        m.read_u16(a.node, obj::STATUSWORD, 0)
+            .await
+            .map_err(|e| sdo_error(&a.label, e))
     }
 
     /// Polls the statusword over SDO until `done` holds, for at most `timeout`.
@@ -317,7 +334,8 @@ impl CanArm {
     }
 
     async fn set_op_mode(&self, m: &CanOpenMaster, a: &Axis, mode: OpMode) -> Result<()> {
-        self.write(m, a, obj::MODES_OF_OPERATION, &[mode.code() as u8]).await?;
+        self.write(m, a, obj::MODES_OF_OPERATION, &[mode.code() as u8])
+            .await?;
         let deadline = Instant::now() + self.settings.timing.transition_timeout;
         loop {
             let shown = m
@@ -332,7 +350,10 @@ impl CanArm {
                     operation: format!("mode change on {}", a.label),
                     waited: self.settings.timing.transition_timeout,
                     pending: vec![a.label.clone()],
-                    detail: format!("0x6061 shows mode {shown}; expected {} ({mode:?})", mode.code()),
+                    detail: format!(
+                        "0x6061 shows mode {shown}; expected {} ({mode:?})",
+                        mode.code()
+                    ),
                 });
             }
             tokio::time::sleep(self.settings.timing.cycle).await;
@@ -359,14 +380,22 @@ impl CanArm {
                 continue;
             };
             if word == cw::FAULT_RESET {
-                self.write(m, a, obj::CONTROLWORD, &cw::DISABLE_VOLTAGE.to_le_bytes()).await?;
+                self.write(m, a, obj::CONTROLWORD, &cw::DISABLE_VOLTAGE.to_le_bytes())
+                    .await?;
             }
-            self.write(m, a, obj::CONTROLWORD, &word.to_le_bytes()).await?;
+            self.write(m, a, obj::CONTROLWORD, &word.to_le_bytes())
+                .await?;
             let r = self
                 .poll_statusword(m, a, t, |s| State::from_statusword(s) == expect)
                 .await?;
             if let Err(s) = r {
-                return Err(stuck(a, State::from_statusword(s), Some((word, expect)), s, t));
+                return Err(stuck(
+                    a,
+                    State::from_statusword(s),
+                    Some((word, expect)),
+                    s,
+                    t,
+                ));
             }
         }
         Err(RobotError::DeviceFault {
@@ -381,24 +410,49 @@ impl CanArm {
         m.nmt(NmtCommand::PreOperational, a.node)
             .await
             .map_err(|e| transport_error(&a.label, e))?;
-        let device_type = m.read_u32(a.node, 0x1000, 0).await.map_err(|e| sdo_error(&a.label, e))?;
+        let device_type = m
+            .read_u32(a.node, 0x1000, 0)
+            .await
+            .map_err(|e| sdo_error(&a.label, e))?;
         if device_type & 0xFFFF != 402 {
             return Err(RobotError::config(
                 a.label.clone(),
-                format!("device type 0x{device_type:08X} is not a CiA 402 drive (expected 0x0192 in the low 16 bits)"),
+                format!(
+                    "device type 0x{device_type:08X} is not a CiA 402 drive (expected 0x0192 in the low 16 bits)"
+                ),
             ));
         }
-        let vendor = m.read_u32(a.node, 0x1018, 1).await.map_err(|e| sdo_error(&a.label, e))?;
-        tracing::debug!(node = a.node, vendor = format!("0x{vendor:08X}"), "CiA 402 drive found");
-        let hb = self.settings.timing.heartbeat.as_millis().min(u128::from(u16::MAX)) as u16;
+        let vendor = m
+            .read_u32(a.node, 0x1018, 1)
+            .await
+            .map_err(|e| sdo_error(&a.label, e))?;
+        tracing::debug!(
+            node = a.node,
+            vendor = format!("0x{vendor:08X}"),
+            "CiA 402 drive found"
+        );
+        let hb = self
+            .settings
+            .timing
+            .heartbeat
+            .as_millis()
+            .min(u128::from(u16::MAX)) as u16;
         self.write(m, a, 0x1017, &hb.to_le_bytes()).await?;
-        m.configure_cia402_pdos(a.node).await.map_err(|e| sdo_error(&a.label, e))?;
-        self.write(m, a, obj::QUICK_STOP_OPTION, &2i16.to_le_bytes()).await?;
+        m.configure_cia402_pdos(a.node)
+            .await
+            .map_err(|e| sdo_error(&a.label, e))?;
+        self.write(m, a, obj::QUICK_STOP_OPTION, &2i16.to_le_bytes())
+            .await?;
         let qs = a.units.magnitude_to_counts(a.max_acceleration);
-        self.write(m, a, obj::QUICK_STOP_DECELERATION, &qs.to_le_bytes()).await?;
+        self.write(m, a, obj::QUICK_STOP_DECELERATION, &qs.to_le_bytes())
+            .await?;
         self.set_op_mode(m, a, OpMode::ProfilePosition).await?;
-        let p = m.read_i32(a.node, obj::POSITION_ACTUAL, 0).await.map_err(|e| sdo_error(&a.label, e))?;
-        self.write(m, a, obj::TARGET_POSITION, &p.to_le_bytes()).await?;
+        let p = m
+            .read_i32(a.node, obj::POSITION_ACTUAL, 0)
+            .await
+            .map_err(|e| sdo_error(&a.label, e))?;
+        self.write(m, a, obj::TARGET_POSITION, &p.to_le_bytes())
+            .await?;
         Ok(())
     }
 
@@ -411,7 +465,9 @@ impl CanArm {
             self.configure(m, a).await?;
         }
         for a in self.axes() {
-            m.nmt(NmtCommand::Start, a.node).await.map_err(|e| transport_error(&a.label, e))?;
+            m.nmt(NmtCommand::Start, a.node)
+                .await
+                .map_err(|e| transport_error(&a.label, e))?;
         }
         for a in self.axes() {
             m.clear_faults(a.node);
@@ -422,7 +478,9 @@ impl CanArm {
         // PDOs flow: a TPDO from every drive after the start.
         let before: Vec<(u8, u64)> = {
             let v = m.view();
-            self.axes().map(|a| (a.node, v.nodes.get(&a.node).map_or(0, |n| n.tpdo_count))).collect()
+            self.axes()
+                .map(|a| (a.node, v.nodes.get(&a.node).map_or(0, |n| n.tpdo_count)))
+                .collect()
         };
         let wait = self.settings.timing.cycle * 10 + self.settings.timing.sdo_timeout;
         let missing = m
@@ -430,7 +488,11 @@ impl CanArm {
                 let missing: Vec<String> = before
                     .iter()
                     .filter(|(node, c)| v.nodes.get(node).is_none_or(|n| n.tpdo_count <= *c))
-                    .map(|(node, _)| v.nodes.get(node).map_or_else(|| format!("node {node}"), |n| n.label.clone()))
+                    .map(|(node, _)| {
+                        v.nodes
+                            .get(node)
+                            .map_or_else(|| format!("node {node}"), |n| n.label.clone())
+                    })
                     .collect();
                 missing.is_empty().then_some(())
             })
@@ -440,7 +502,11 @@ impl CanArm {
             let pending: Vec<String> = before
                 .iter()
                 .filter(|(node, c)| v.nodes.get(node).is_none_or(|n| n.tpdo_count <= *c))
-                .map(|(node, _)| v.nodes.get(node).map_or_else(|| format!("node {node}"), |n| n.label.clone()))
+                .map(|(node, _)| {
+                    v.nodes
+                        .get(node)
+                        .map_or_else(|| format!("node {node}"), |n| n.label.clone())
+                })
                 .collect();
             return Err(RobotError::Timeout {
                 operation: "connect: first TPDO".into(),
@@ -456,7 +522,10 @@ impl CanArm {
         let mut first = None;
         for a in self.axes() {
             let word = cw::ENABLE_OPERATION | cw::HALT;
-            if let Err(e) = self.write(m, a, obj::CONTROLWORD, &word.to_le_bytes()).await {
+            if let Err(e) = self
+                .write(m, a, obj::CONTROLWORD, &word.to_le_bytes())
+                .await
+            {
                 first.get_or_insert(e);
             }
         }
@@ -468,7 +537,8 @@ impl CanArm {
         lock(&s.servo).active = false;
         if s.csp.swap(false, Ordering::SeqCst) {
             for a in &self.joints {
-                self.set_op_mode(&s.master, a, OpMode::ProfilePosition).await?;
+                self.set_op_mode(&s.master, a, OpMode::ProfilePosition)
+                    .await?;
             }
         }
         Ok(())
@@ -493,7 +563,12 @@ impl CanArm {
         let q0: Vec<f64> = {
             let v = m.view();
             axes.iter()
-                .map(|a| v.nodes.get(&a.node).and_then(|n| n.position).map(|c| a.units.from_counts(c)))
+                .map(|a| {
+                    v.nodes
+                        .get(&a.node)
+                        .and_then(|n| n.position)
+                        .map(|c| a.units.from_counts(c))
+                })
                 .collect::<Option<Vec<f64>>>()
                 .ok_or_else(|| RobotError::Communication {
                     device: self.bus.name(),
@@ -501,31 +576,54 @@ impl CanArm {
                 })?
         };
         // Synchronize: every axis arrives when the slowest does.
-        let goal: Vec<f64> = axes.iter().zip(targets).map(|(a, &t)| a.units.from_counts(t)).collect();
+        let goal: Vec<f64> = axes
+            .iter()
+            .zip(targets)
+            .map(|(a, &t)| a.units.from_counts(t))
+            .collect();
         let times: Vec<f64> = axes
             .iter()
             .zip(q0.iter().zip(&goal))
             .map(|(a, (q, g))| {
-                profile_time((g - q).abs(), a.max_velocity * velocity_scale, a.max_acceleration * acceleration_scale)
+                profile_time(
+                    (g - q).abs(),
+                    a.max_velocity * velocity_scale,
+                    a.max_acceleration * acceleration_scale,
+                )
             })
             .collect();
         let total = times.iter().copied().fold(0.0, f64::max);
         for ((a, &t), &ti) in axes.iter().zip(targets).zip(&times) {
-            let k = if total > 0.0 { (ti / total).clamp(1e-3, 1.0) } else { 1.0 };
-            let v = a.units.magnitude_to_counts(a.max_velocity * velocity_scale * k);
-            let acc = a.units.magnitude_to_counts(a.max_acceleration * acceleration_scale * k * k);
-            self.write(m, a, obj::PROFILE_VELOCITY, &v.to_le_bytes()).await?;
-            self.write(m, a, obj::PROFILE_ACCELERATION, &acc.to_le_bytes()).await?;
-            self.write(m, a, obj::PROFILE_DECELERATION, &acc.to_le_bytes()).await?;
-            self.write(m, a, obj::TARGET_POSITION, &t.to_le_bytes()).await?;
+            let k = if total > 0.0 {
+                (ti / total).clamp(1e-3, 1.0)
+            } else {
+                1.0
+            };
+            let v = a
+                .units
+                .magnitude_to_counts(a.max_velocity * velocity_scale * k);
+            let acc = a
+                .units
+                .magnitude_to_counts(a.max_acceleration * acceleration_scale * k * k);
+            self.write(m, a, obj::PROFILE_VELOCITY, &v.to_le_bytes())
+                .await?;
+            self.write(m, a, obj::PROFILE_ACCELERATION, &acc.to_le_bytes())
+                .await?;
+            self.write(m, a, obj::PROFILE_DECELERATION, &acc.to_le_bytes())
+                .await?;
+            self.write(m, a, obj::TARGET_POSITION, &t.to_le_bytes())
+                .await?;
         }
         let go = cw::ENABLE_OPERATION | cw::NEW_SET_POINT | cw::CHANGE_IMMEDIATELY;
         for a in axes {
-            self.write(m, a, obj::CONTROLWORD, &go.to_le_bytes()).await?;
+            self.write(m, a, obj::CONTROLWORD, &go.to_le_bytes())
+                .await?;
         }
         let t = self.settings.timing.transition_timeout;
         for a in axes {
-            let r = self.poll_statusword(m, a, t, |s| s & sw::SET_POINT_ACK != 0).await?;
+            let r = self
+                .poll_statusword(m, a, t, |s| s & sw::SET_POINT_ACK != 0)
+                .await?;
             if let Err(s) = r {
                 return Err(RobotError::Timeout {
                     operation: format!("new set-point on {}", a.label),
@@ -537,31 +635,38 @@ impl CanArm {
                     ),
                 });
             }
-            self.write(m, a, obj::CONTROLWORD, &cw::ENABLE_OPERATION.to_le_bytes()).await?;
+            self.write(m, a, obj::CONTROLWORD, &cw::ENABLE_OPERATION.to_le_bytes())
+                .await?;
         }
         let seq: Vec<u64> = {
             let v = m.view();
-            axes.iter().map(|a| v.nodes.get(&a.node).map_or(0, |n| n.tpdo_count)).collect()
+            axes.iter()
+                .map(|a| v.nodes.get(&a.node).map_or(0, |n| n.tpdo_count))
+                .collect()
         };
         let remaining = timeout.saturating_sub(start.elapsed());
         let waited = m
             .wait_until(remaining, |v| {
-                if self.stop_gen.load(Ordering::SeqCst) != generation {
-                    return Some(Waited::Stopped);
-                }
                 if self.estop.load(Ordering::SeqCst) {
                     return Some(Waited::EmergencyStopped);
+                }
+                if self.stop_gen.load(Ordering::SeqCst) != generation {
+                    return Some(Waited::Stopped);
                 }
                 if let Some(f) = self.faults_of(v).into_iter().next() {
                     return Some(Waited::Fault(f.source, f.message));
                 }
-                let all = axes.iter().zip(targets).zip(&seq).zip(tolerance).all(|(((a, &t), &c), tol)| {
-                    v.nodes.get(&a.node).is_some_and(|n| {
-                        n.tpdo_count > c
-                            && n.statusword.is_some_and(|s| s & sw::TARGET_REACHED != 0)
-                            && n.position.is_some_and(|p| (a.units.from_counts(p) - a.units.from_counts(t)).abs() <= *tol)
-                    })
-                });
+                let all = axes.iter().zip(targets).zip(&seq).zip(tolerance).all(
+                    |(((a, &t), &c), tol)| {
+                        v.nodes.get(&a.node).is_some_and(|n| {
+                            n.tpdo_count > c
+                                && n.statusword.is_some_and(|s| s & sw::TARGET_REACHED != 0)
+                                && n.position.is_some_and(|p| {
+                                    (a.units.from_counts(p) - a.units.from_counts(t)).abs() <= *tol
+                                })
+                        })
+                    },
+                );
                 all.then_some(Waited::Reached)
             })
             .await;
@@ -587,7 +692,10 @@ impl CanArm {
                     pending: late.iter().map(|(n, _)| n.clone()).collect(),
                     detail: format!(
                         "did not reach the target (drives halted): {}",
-                        late.iter().map(|(n, e)| format!("`{n}` is {e:.4} away")).collect::<Vec<_>>().join(", ")
+                        late.iter()
+                            .map(|(n, e)| format!("`{n}` is {e:.4} away"))
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 })
             }
@@ -599,12 +707,17 @@ impl CanArm {
         let mut qd = Vec::with_capacity(self.joints.len());
         for a in &self.joints {
             let n = v.nodes.get(&a.node);
-            let p = n.and_then(|n| n.position).ok_or_else(|| RobotError::Communication {
-                device: a.label.clone(),
-                detail: "no TPDO1 (statusword + position) received yet".into(),
-            })?;
+            let p = n
+                .and_then(|n| n.position)
+                .ok_or_else(|| RobotError::Communication {
+                    device: a.label.clone(),
+                    detail: "no TPDO1 (statusword + position) received yet".into(),
+                })?;
             q.push(a.units.from_counts(p));
-            qd.push(n.and_then(|n| n.velocity).map_or(0.0, |c| a.units.velocity_from_counts(c)));
+            qd.push(
+                n.and_then(|n| n.velocity)
+                    .map_or(0.0, |c| a.units.velocity_from_counts(c)),
+            );
         }
         Ok((q, qd))
     }
@@ -617,7 +730,10 @@ fn stuck(a: &Axis, state: State, step: Option<(u16, State)>, s: u16, t: Duration
             State::command_name(word),
             t.as_millis()
         ),
-        None => format!("stuck in {state} (statusword 0x{s:04X}) for {} ms", t.as_millis()),
+        None => format!(
+            "stuck in {state} (statusword 0x{s:04X}) for {} ms",
+            t.as_millis()
+        ),
     };
     if state == State::Fault {
         RobotError::DeviceFault {
@@ -657,7 +773,12 @@ fn drive_config(a: &Axis, q0: f64, margin: f64) -> DriveConfig {
     }
 }
 
-async fn sync_loop(master: Arc<CanOpenMaster>, servo: Arc<Mutex<ServoState>>, nodes: Vec<u8>, period: Duration) {
+async fn sync_loop(
+    master: Arc<CanOpenMaster>,
+    servo: Arc<Mutex<ServoState>>,
+    nodes: Vec<u8>,
+    period: Duration,
+) {
     let mut iv = tokio::time::interval(period);
     iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
     let mut frames = Vec::with_capacity(nodes.len());
@@ -671,8 +792,17 @@ async fn sync_loop(master: Arc<CanOpenMaster>, servo: Arc<Mutex<ServoState>>, no
             let mut s = lock(&servo);
             if s.active {
                 // On a fault the stream ends with one halting set-point.
-                let word = if faulted { cw::ENABLE_OPERATION | cw::HALT } else { cw::ENABLE_OPERATION };
-                frames.extend(nodes.iter().zip(&s.targets).map(|(&n, &t)| rpdo1_frame(n, t, word)));
+                let word = if faulted {
+                    cw::ENABLE_OPERATION | cw::HALT
+                } else {
+                    cw::ENABLE_OPERATION
+                };
+                frames.extend(
+                    nodes
+                        .iter()
+                        .zip(&s.targets)
+                        .map(|(&n, &t)| rpdo1_frame(n, t, word)),
+                );
                 if faulted {
                     s.active = false;
                 }
@@ -739,7 +869,10 @@ impl RobotInterface for CanArm {
         let _guard = self.motion.lock().await;
         let mut first = self.halt_all(&s.master).await.err();
         for a in self.axes() {
-            if let Err(e) = self.write(&s.master, a, obj::CONTROLWORD, &cw::SHUTDOWN.to_le_bytes()).await {
+            if let Err(e) = self
+                .write(&s.master, a, obj::CONTROLWORD, &cw::SHUTDOWN.to_le_bytes())
+                .await
+            {
                 first.get_or_insert(e);
             }
             let _ = s.master.nmt(NmtCommand::PreOperational, a.node).await;
@@ -762,7 +895,11 @@ impl RobotInterface for CanArm {
         })
     }
 
-    async fn move_joints(&self, target: &JointPositions, options: &MotionOptions) -> Result<MotionOutcome> {
+    async fn move_joints(
+        &self,
+        target: &JointPositions,
+        options: &MotionOptions,
+    ) -> Result<MotionOutcome> {
         let s = self.session()?;
         self.check_can_move(&s)?;
         options.validate()?;
@@ -775,7 +912,16 @@ impl RobotInterface for CanArm {
         let tol = vec![options.tolerance; axes.len()];
         let names: Vec<String> = self.model.joints.iter().map(|j| j.name.clone()).collect();
         let r = self
-            .pp_move(&s, &axes, &counts, options.velocity_scale, options.acceleration_scale, options.timeout, &tol, &names)
+            .pp_move(
+                &s,
+                &axes,
+                &counts,
+                options.velocity_scale,
+                options.acceleration_scale,
+                options.timeout,
+                &tol,
+                &names,
+            )
             .await;
         let (waited, duration) = match r {
             Ok(x) => x,
@@ -785,7 +931,12 @@ impl RobotInterface for CanArm {
             }
         };
         let (q, _) = self.positions_of(&s.master.view())?;
-        let final_error: Vec<f64> = target.as_slice().iter().zip(&q).map(|(g, q)| g - q).collect();
+        let final_error: Vec<f64> = target
+            .as_slice()
+            .iter()
+            .zip(&q)
+            .map(|(g, q)| g - q)
+            .collect();
         match waited {
             Waited::Reached => {
                 self.set_mode(Mode::Idle);
@@ -834,11 +985,19 @@ impl RobotInterface for CanArm {
                     })?
             };
             for (a, p) in self.joints.iter().zip(&here) {
-                self.write(&s.master, a, obj::TARGET_POSITION, &p.to_le_bytes()).await?;
+                self.write(&s.master, a, obj::TARGET_POSITION, &p.to_le_bytes())
+                    .await?;
                 if !s.csp.load(Ordering::SeqCst) {
-                    self.set_op_mode(&s.master, a, OpMode::CyclicSyncPosition).await?;
+                    self.set_op_mode(&s.master, a, OpMode::CyclicSyncPosition)
+                        .await?;
                 }
-                self.write(&s.master, a, obj::CONTROLWORD, &cw::ENABLE_OPERATION.to_le_bytes()).await?;
+                self.write(
+                    &s.master,
+                    a,
+                    obj::CONTROLWORD,
+                    &cw::ENABLE_OPERATION.to_le_bytes(),
+                )
+                .await?;
             }
             s.csp.store(true, Ordering::SeqCst);
             let mut sv = lock(&s.servo);
@@ -874,7 +1033,15 @@ impl RobotInterface for CanArm {
         s.master.wake();
         let mut first = None;
         for a in self.axes() {
-            if let Err(e) = self.write(&s.master, a, obj::CONTROLWORD, &cw::QUICK_STOP.to_le_bytes()).await {
+            if let Err(e) = self
+                .write(
+                    &s.master,
+                    a,
+                    obj::CONTROLWORD,
+                    &cw::QUICK_STOP.to_le_bytes(),
+                )
+                .await
+            {
                 first.get_or_insert(e);
             }
         }
@@ -898,18 +1065,40 @@ impl RobotInterface for CanArm {
                 Some("this arm has no [can.gripper] axis"),
             ));
         };
+        if let GripperCommand::Width { width, .. } = command
+            && !width.is_finite()
+        {
+            return Err(RobotError::invalid(
+                "gripper command",
+                format!("width is {width} m; expected a finite value"),
+            ));
+        }
         let (width, force) = spec.target(command)?;
         let s = self.session()?;
         self.check_can_move(&s)?;
-        let target = g.units.to_counts(width).ok_or_else(|| RobotError::invalid("gripper command", "width out of the drive's range"))?;
+        let target = g.units.to_counts(width).ok_or_else(|| {
+            RobotError::invalid("gripper command", "width out of the drive's range")
+        })?;
         let _guard = self.motion.lock().await;
         // Force limit as max torque, per mille of the drive's rating.
-        let permille = ((force / spec.max_force) * 1000.0).round().clamp(1.0, 1000.0) as u16;
-        self.write(&s.master, g, obj::MAX_TORQUE, &permille.to_le_bytes()).await?;
+        let permille = ((force / spec.max_force) * 1000.0)
+            .round()
+            .clamp(1.0, 1000.0) as u16;
+        self.write(&s.master, g, obj::MAX_TORQUE, &permille.to_le_bytes())
+            .await?;
         let timeout = Duration::from_secs_f64((spec.max_width / spec.max_speed) * 3.0 + 1.0);
         let tol = 1e-3;
         let (waited, _) = self
-            .pp_move(&s, &[g], &[target], 1.0, 1.0, timeout, &[tol], &["gripper".to_owned()])
+            .pp_move(
+                &s,
+                &[g],
+                &[target],
+                1.0,
+                1.0,
+                timeout,
+                &[tol],
+                &["gripper".to_owned()],
+            )
             .await?;
         match waited {
             Waited::Reached | Waited::Stopped => {}
@@ -918,9 +1107,17 @@ impl RobotInterface for CanArm {
                     robot: self.model.name.clone(),
                 });
             }
-            Waited::Fault(device, detail) => return Err(RobotError::DeviceFault { device, detail }),
+            Waited::Fault(device, detail) => {
+                return Err(RobotError::DeviceFault { device, detail });
+            }
         }
-        let p = s.master.view().nodes.get(&g.node).and_then(|n| n.position).unwrap_or(target);
+        let p = s
+            .master
+            .view()
+            .nodes
+            .get(&g.node)
+            .and_then(|n| n.position)
+            .unwrap_or(target);
         let w = g.units.from_counts(p);
         Ok(GripperState {
             width: w,
@@ -951,7 +1148,11 @@ impl RobotInterface for CanArm {
             Mode::Fault
         } else {
             let m = *lock(&self.mode);
-            if m == Mode::Servoing && !lock(&s.servo).active { Mode::Stopped } else { m }
+            if m == Mode::Servoing && !lock(&s.servo).active {
+                Mode::Stopped
+            } else {
+                m
+            }
         };
         Ok(RobotStatus {
             connected: true,

@@ -113,7 +113,10 @@ impl MitArm {
     /// [`RobotError::Configuration`] if the settings are not for MIT actuators.
     pub fn new(settings: CanSettings, bus: BusSpec) -> Result<Self> {
         if settings.protocol != Protocol::Mit {
-            return Err(RobotError::config("[can]", "MitArm drives MIT actuators; use CanArm for protocol = \"cia402\""));
+            return Err(RobotError::config(
+                "[can]",
+                "MitArm drives MIT actuators; use CanArm for protocol = \"cia402\"",
+            ));
         }
         Ok(Self {
             model: settings.model.clone(),
@@ -187,18 +190,29 @@ impl MitArm {
             .zip(&sh.motors)
             .enumerate()
             .map(|(i, (j, m))| {
-                m.position.map(|p| j.from_motor(p)).ok_or_else(|| RobotError::Communication {
-                    device: self.label(i),
-                    detail: "no reply received yet".into(),
-                })
+                m.position
+                    .map(|p| j.from_motor(p))
+                    .ok_or_else(|| RobotError::Communication {
+                        device: self.label(i),
+                        detail: "no reply received yet".into(),
+                    })
             })
             .collect()
     }
 
     /// Sends `frame` to every motor and waits for each to reply (enabled,
     /// where the reply says).
-    async fn handshake(&self, s: &Session, frame: [u8; 8], want_enabled: Option<bool>) -> Result<()> {
-        let timeout = self.settings.timing.reply_timeout.max(self.settings.timing.cycle * 5);
+    async fn handshake(
+        &self,
+        s: &Session,
+        frame: [u8; 8],
+        want_enabled: Option<bool>,
+    ) -> Result<()> {
+        let timeout = self
+            .settings
+            .timing
+            .reply_timeout
+            .max(self.settings.timing.cycle * 5);
         for (i, j) in self.joints.iter().enumerate() {
             let before = lock(&s.shared).motors[i].replies;
             s.port
@@ -228,10 +242,16 @@ impl MitArm {
                         {
                             return Err(RobotError::DeviceFault {
                                 device: self.label(i),
-                                detail: format!("reports {f} (error 0x{:X}, {} °C)", m.error, m.temperature),
+                                detail: format!(
+                                    "reports {f} (error 0x{:X}, {} °C)",
+                                    m.error, m.temperature
+                                ),
                             });
                         }
-                        if want_enabled.is_none() || m.enabled.is_none() || m.enabled == want_enabled {
+                        if want_enabled.is_none()
+                            || m.enabled.is_none()
+                            || m.enabled == want_enabled
+                        {
                             break;
                         }
                     }
@@ -241,7 +261,11 @@ impl MitArm {
                         operation: format!("enable {}", self.label(i)),
                         waited: timeout,
                         pending: vec![j.name.clone()],
-                        detail: format!("{} did not answer the frame {}", self.label(i), CanFrame::eight(j.command_id, frame)),
+                        detail: format!(
+                            "{} did not answer the frame {}",
+                            self.label(i),
+                            CanFrame::eight(j.command_id, frame)
+                        ),
                     });
                 }
             }
@@ -250,7 +274,13 @@ impl MitArm {
     }
 }
 
-fn rx_loop(port: Arc<dyn CanPort>, shared: Arc<Mutex<Shared>>, notify: Arc<Notify>, joints: Vec<MitJoint>, labels: Vec<String>) -> impl std::future::Future<Output = ()> {
+fn rx_loop(
+    port: Arc<dyn CanPort>,
+    shared: Arc<Mutex<Shared>>,
+    notify: Arc<Notify>,
+    joints: Vec<MitJoint>,
+    labels: Vec<String>,
+) -> impl std::future::Future<Output = ()> {
     async move {
         loop {
             let f = match port.recv(Duration::from_millis(50)).await {
@@ -338,13 +368,19 @@ fn control_loop(
                 }
                 for (i, j) in joints.iter().enumerate() {
                     let m = &mut sh.motors[i];
-                    if !m.lost && m.last_reply.is_some_and(|t| now.duration_since(t) > reply_timeout) {
+                    if !m.lost
+                        && m.last_reply
+                            .is_some_and(|t| now.duration_since(t) > reply_timeout)
+                    {
                         m.lost = true;
                         changed = true;
                         sh.faults.push(Fault {
                             source: labels[i].clone(),
                             code: None,
-                            message: format!("no reply for more than {} ms", reply_timeout.as_millis()),
+                            message: format!(
+                                "no reply for more than {} ms",
+                                reply_timeout.as_millis()
+                            ),
                         });
                     }
                     let m = &sh.motors[i];
@@ -367,7 +403,10 @@ fn control_loop(
                             torque: 0.0,
                         }
                     };
-                    frames.push(CanFrame::eight(j.command_id, mit::pack_command(&cmd, &j.limits())));
+                    frames.push(CanFrame::eight(
+                        j.command_id,
+                        mit::pack_command(&cmd, &j.limits()),
+                    ));
                 }
                 if changed {
                     sh.trajectory = None;
@@ -402,8 +441,13 @@ impl RobotInterface for MitArm {
                 }
             }
         }
-        let filters: Vec<IdFilter> = self.joints.iter().map(|j| IdFilter::exact(j.reply_id)).collect();
-        port.set_filters(&filters).map_err(|e| transport_error(&self.bus.name(), e))?;
+        let filters: Vec<IdFilter> = self
+            .joints
+            .iter()
+            .map(|j| IdFilter::exact(j.reply_id))
+            .collect();
+        port.set_filters(&filters)
+            .map_err(|e| transport_error(&self.bus.name(), e))?;
         let n = self.joints.len();
         let shared = Arc::new(Mutex::new(Shared {
             motors: vec![MotorView::default(); n],
@@ -416,7 +460,13 @@ impl RobotInterface for MitArm {
         }));
         let notify = Arc::new(Notify::new());
         let labels: Vec<String> = (0..n).map(|i| self.label(i)).collect();
-        let rx = tokio::spawn(rx_loop(port.clone(), shared.clone(), notify.clone(), self.joints.clone(), labels.clone()));
+        let rx = tokio::spawn(rx_loop(
+            port.clone(),
+            shared.clone(),
+            notify.clone(),
+            self.joints.clone(),
+            labels.clone(),
+        ));
         let mut session = Session {
             port: port.clone(),
             shared: shared.clone(),
@@ -470,8 +520,18 @@ impl RobotInterface for MitArm {
         let s = self.session()?;
         let sh = lock(&s.shared);
         let q = self.measured(&sh)?;
-        let qd = self.joints.iter().zip(&sh.motors).map(|(j, m)| j.sign * m.velocity).collect();
-        let tau = self.joints.iter().zip(&sh.motors).map(|(j, m)| j.sign * m.torque).collect();
+        let qd = self
+            .joints
+            .iter()
+            .zip(&sh.motors)
+            .map(|(j, m)| j.sign * m.velocity)
+            .collect();
+        let tau = self
+            .joints
+            .iter()
+            .zip(&sh.motors)
+            .map(|(j, m)| j.sign * m.torque)
+            .collect();
         Ok(JointState {
             positions: JointPositions::new(q)?,
             velocities: qd,
@@ -480,7 +540,11 @@ impl RobotInterface for MitArm {
         })
     }
 
-    async fn move_joints(&self, target: &JointPositions, options: &MotionOptions) -> Result<MotionOutcome> {
+    async fn move_joints(
+        &self,
+        target: &JointPositions,
+        options: &MotionOptions,
+    ) -> Result<MotionOutcome> {
         let s = self.session()?;
         self.check_can_move(&s)?;
         options.validate()?;
@@ -493,8 +557,18 @@ impl RobotInterface for MitArm {
         let duration = {
             let mut sh = lock(&s.shared);
             let q0 = self.measured(&sh)?;
-            let vmax: Vec<f64> = self.model.joints.iter().map(|j| j.max_velocity * options.velocity_scale).collect();
-            let amax: Vec<f64> = self.model.joints.iter().map(|j| j.max_acceleration * options.acceleration_scale).collect();
+            let vmax: Vec<f64> = self
+                .model
+                .joints
+                .iter()
+                .map(|j| j.max_velocity * options.velocity_scale)
+                .collect();
+            let amax: Vec<f64> = self
+                .model
+                .joints
+                .iter()
+                .map(|j| j.max_acceleration * options.acceleration_scale)
+                .collect();
             let traj = TrapezoidalMove::new(&q0, &goal, &vmax, &amax);
             let d = traj.duration();
             sh.trajectory = Some((traj, start));
@@ -515,18 +589,20 @@ impl RobotInterface for MitArm {
             notified.as_mut().enable();
             {
                 let sh = lock(&s.shared);
-                if self.stop_gen.load(Ordering::SeqCst) != generation {
-                    break Some(Done::Stopped);
-                }
                 if self.estop.load(Ordering::SeqCst) {
                     break Some(Done::Estop);
+                }
+                if self.stop_gen.load(Ordering::SeqCst) != generation {
+                    break Some(Done::Stopped);
                 }
                 if let Some(f) = sh.faults.first() {
                     break Some(Done::Fault(f.clone()));
                 }
                 if Instant::now() >= end
                     && let Ok(q) = self.measured(&sh)
-                    && q.iter().zip(&goal).all(|(q, g)| (q - g).abs() <= options.tolerance)
+                    && q.iter()
+                        .zip(&goal)
+                        .all(|(q, g)| (q - g).abs() <= options.tolerance)
                 {
                     break Some(Done::Reached);
                 }
@@ -572,15 +648,24 @@ impl RobotInterface for MitArm {
             }
             None => {
                 *lock(&self.mode) = Mode::Stopped;
-                let late: Vec<usize> = (0..goal.len()).filter(|&i| final_error[i].abs() > options.tolerance).collect();
+                let late: Vec<usize> = (0..goal.len())
+                    .filter(|&i| final_error[i].abs() > options.tolerance)
+                    .collect();
                 Err(RobotError::Timeout {
                     operation: "move_joints".into(),
                     waited: elapsed,
-                    pending: late.iter().map(|&i| self.model.joints[i].name.clone()).collect(),
+                    pending: late
+                        .iter()
+                        .map(|&i| self.model.joints[i].name.clone())
+                        .collect(),
                     detail: format!(
                         "did not arrive (holding where it is): {}",
                         late.iter()
-                            .map(|&i| format!("`{}` is {:.4} rad away", self.model.joints[i].name, final_error[i].abs()))
+                            .map(|&i| format!(
+                                "`{}` is {:.4} rad away",
+                                self.model.joints[i].name,
+                                final_error[i].abs()
+                            ))
                             .collect::<Vec<_>>()
                             .join(", ")
                     ),

@@ -73,7 +73,9 @@ impl BusSpec {
 /// message names the node, the object and (for aborts) the code's meaning.
 pub(crate) fn sdo_error(label: &str, e: SdoError) -> RobotError {
     match &e {
-        SdoError::Timeout { waited, addr, op, .. } => RobotError::Timeout {
+        SdoError::Timeout {
+            waited, addr, op, ..
+        } => RobotError::Timeout {
             operation: format!("SDO {op} {addr} on {label}"),
             waited: *waited,
             pending: vec![label.to_owned()],

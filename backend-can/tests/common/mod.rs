@@ -1,0 +1,737 @@
+//! The scenario suite, shared by the in-process run (`tests/inproc.rs`,
+//! paused tokio clock) and the SocketCAN run on a real vcan0
+//! (`tests/vcan.rs`, real clock). Each scenario takes a [`Medium`].
+
+#![allow(dead_code, clippy::unwrap_used, missing_docs)]
+
+use std::path::Path;
+use std::time::Duration;
+
+use backend_can::canopen::{SdoAddr, SdoError};
+use backend_can::cia402::State;
+use backend_can::emulator::{Cia402Drive, DriveConfig, InjectedFault, spawn_drive};
+use backend_can::master::{CanOpenMaster, MasterTiming};
+use backend_can::{BusSpec, CanArm, CanFrame, CanPort, CanSettings, MitArm, VirtualBus};
+use robot_interface::{
+    ErrorKind, GripperCommand, JointPositions, Mode, MotionOptions, RobotInterface,
+};
+
+/// Where a scenario runs.
+#[derive(Debug, Clone)]
+pub enum Medium {
+    /// A fresh in-process bus.
+    InProc,
+    /// A SocketCAN interface, e.g. `vcan0`.
+    SocketCan(&'static str),
+}
+
+impl Medium {
+    pub fn bus(&self) -> BusSpec {
+        match self {
+            Medium::InProc => BusSpec::Virtual(VirtualBus::new("test")),
+            Medium::SocketCan(i) => BusSpec::SocketCan((*i).to_owned()),
+        }
+    }
+
+    fn interface(&self) -> &'static str {
+        match self {
+            Medium::InProc => "virtual",
+            Medium::SocketCan(i) => i,
+        }
+    }
+
+    /// Generous bounds on the real clock (the QEMU guest is slow); tight on
+    /// the paused clock, where they cost nothing.
+    fn slow(&self) -> bool {
+        matches!(self, Medium::SocketCan(_))
+    }
+
+    fn tick_ms(&self) -> f64 {
+        if self.slow() { 2.0 } else { 1.0 }
+    }
+}
+
+fn assets() -> String {
+    format!(
+        "{}/../assets/arms/ur5e/ur5e.urdf",
+        env!("CARGO_MANIFEST_DIR")
+    )
+}
+
+pub fn ur5e_toml(medium: &Medium, emulate: bool) -> String {
+    let (sdo, hb_timeout) = if medium.slow() {
+        (300, 600)
+    } else {
+        (100, 300)
+    };
+    let mut s = format!(
+        r#"
+        protocol = "cia402"
+        interface = "{}"
+        urdf = "{}"
+        cycle_ms = 4.0
+        heartbeat_ms = 100
+        heartbeat_timeout_ms = {hb_timeout}
+        sdo_timeout_ms = {sdo}
+        transition_timeout_ms = 1000
+        "#,
+        medium.interface(),
+        assets()
+    );
+    if emulate {
+        s += &format!("[emulator]\ntick_ms = {}\n", medium.tick_ms());
+    }
+    for (i, n) in [
+        "shoulder_pan_joint",
+        "shoulder_lift_joint",
+        "elbow_joint",
+        "wrist_1_joint",
+        "wrist_2_joint",
+        "wrist_3_joint",
+    ]
+    .iter()
+    .enumerate()
+    {
+        s += &format!(
+            "[[joints]]\nname = \"{n}\"\nnode = {}\ncounts_per_rev = 131072\ngear = 101.0\nsign = {}\nzero_offset = {}\n",
+            i + 1,
+            if i == 2 { -1 } else { 1 },
+            i as i64 * 1000
+        );
+    }
+    s += "[gripper]\nnode = 7\ncounts_per_m = 1000000\n";
+    s
+}
+
+pub fn mit_toml(medium: &Medium) -> String {
+    let mut s = format!(
+        "protocol = \"mit\"\ninterface = \"{}\"\ncycle_ms = 2.0\nreply_timeout_ms = {}\n[emulator]\ntick_ms = {}\n",
+        medium.interface(),
+        if medium.slow() { 300 } else { 100 },
+        medium.tick_ms()
+    );
+    for (i, (m, kp, kd)) in [
+        ("DM8009", 80.0, 2.0),
+        ("DM8009", 80.0, 2.0),
+        ("DM8009", 80.0, 2.0),
+        ("DM4340", 50.0, 1.5),
+        ("DM4340", 50.0, 1.5),
+        ("AK80-9", 20.0, 0.8),
+    ]
+    .iter()
+    .enumerate()
+    {
+        s += &format!(
+            "[[joints]]\nname = \"j{}\"\nmodel = \"{m}\"\nid = {}\nreply_id = {}\nkp = {kp}\nkd = {kd}\nsign = {}\nlower = -2.5\nupper = 2.5\nmax_velocity = 3.0\nmax_acceleration = 6.0\nmax_effort = 10.0\n",
+            i + 1,
+            i + 1,
+            0x11 + i,
+            if i == 1 { -1 } else { 1 },
+        );
+    }
+    s
+}
+
+fn settings(toml_text: &str) -> CanSettings {
+    let t: toml::Table = toml::from_str(toml_text).unwrap();
+    CanSettings::from_toml(&t, Path::new(".")).unwrap()
+}
+
+pub fn ur5e(medium: &Medium) -> CanArm {
+    CanArm::new(settings(&ur5e_toml(medium, true)), medium.bus()).unwrap()
+}
+
+pub fn mit_arm(medium: &Medium) -> MitArm {
+    MitArm::new(settings(&mit_toml(medium)), medium.bus()).unwrap()
+}
+
+fn target() -> JointPositions {
+    JointPositions::new(vec![0.4, -0.6, 0.8, -0.3, 0.5, -0.7]).unwrap()
+}
+
+async fn wait_status(
+    arm: &dyn RobotInterface,
+    limit: Duration,
+    f: impl Fn(&robot_interface::RobotStatus) -> bool,
+) -> robot_interface::RobotStatus {
+    let deadline = tokio::time::Instant::now() + limit;
+    loop {
+        let s = arm.status().await.unwrap();
+        if f(&s) {
+            return s;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "status never matched: {s:?}"
+        );
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+}
+
+pub async fn bring_up_enables_every_drive(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let st = arm.status().await.unwrap();
+    assert!(st.connected && st.faults.is_empty(), "{st:?}");
+    assert_eq!(st.mode, Mode::Idle);
+    for d in arm.emulated_drives().iter() {
+        let d = d.lock();
+        assert_eq!(d.state(), State::OperationEnabled, "node {}", d.node());
+        assert_eq!(d.mode(), 1, "profile position after bring-up");
+    }
+    let q = arm.get_joint_positions().await.unwrap();
+    assert!(q.max_abs_diff(&arm.model().neutral()) < 1e-6, "{q:?}");
+    arm.connect().await.unwrap(); // a no-op when connected
+    arm.disconnect().await.unwrap();
+    assert_eq!(
+        arm.get_joint_positions().await.unwrap_err().kind(),
+        ErrorKind::NotConnected
+    );
+    for d in arm.emulated_drives().iter() {
+        assert_eq!(
+            d.lock().state(),
+            State::ReadyToSwitchOn,
+            "torque off after disconnect"
+        );
+    }
+}
+
+pub async fn move_joints_reaches_the_target_within_the_limits(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let opts = MotionOptions::default();
+    let out = arm.move_joints(&target(), &opts).await.unwrap();
+    assert!(out.reached, "{out:?}");
+    assert!(
+        out.final_error.iter().all(|e| e.abs() <= opts.tolerance),
+        "{out:?}"
+    );
+    let q = arm.get_joint_positions().await.unwrap();
+    assert!(q.max_abs_diff(&target()) <= opts.tolerance, "{q:?}");
+    // Motion is limited by the joints' limits: 0.8 rad on the elbow at half
+    // of π rad/s and half of 5 rad/s² takes at least 0.8/(π/2) + (π/2)/2.5 s.
+    let min = 0.8 / (std::f64::consts::PI / 2.0) + (std::f64::consts::PI / 2.0) / 2.5;
+    assert!(
+        out.duration.as_secs_f64() >= min * 0.95,
+        "{:?} < {min}",
+        out.duration
+    );
+    // The drive saw the elbow's sign and zero offset.
+    let elbow = arm.emulated_drives()[2].lock().position();
+    assert!(
+        (elbow - (2000.0 - 0.8 * 131072.0 * 101.0 / std::f64::consts::TAU)).abs() < 2.0,
+        "{elbow}"
+    );
+    // Gripper: open, then close on nothing.
+    let g = arm
+        .control_gripper(GripperCommand::Width {
+            width: 0.04,
+            force: 20.0,
+        })
+        .await
+        .unwrap();
+    assert!((g.width - 0.04).abs() < 1e-3 && !g.holding, "{g:?}");
+    assert_eq!(
+        arm.get_camera_image().await.unwrap_err().kind(),
+        ErrorKind::Unsupported
+    );
+}
+
+pub async fn bad_commands_are_refused_before_anything_reaches_a_drive(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let targets: Vec<f64> = arm
+        .emulated_drives()
+        .iter()
+        .map(|d| d.lock().position())
+        .collect();
+    let mut bad = target().into_vec();
+    bad[2] = 3.5; // elbow limits are ±π
+    let e = arm
+        .move_joints(
+            &JointPositions::new(bad.clone()).unwrap(),
+            &MotionOptions::default(),
+        )
+        .await
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::LimitViolation, "{e}");
+    assert!(e.to_string().contains("elbow_joint"), "{e}");
+    let e = arm
+        .servo_joints(&JointPositions::new(bad).unwrap())
+        .await
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::LimitViolation, "{e}");
+    let short = JointPositions::new(vec![0.0; 5]).unwrap();
+    assert_eq!(
+        arm.move_joints(&short, &MotionOptions::default())
+            .await
+            .unwrap_err()
+            .kind(),
+        ErrorKind::InvalidCommand
+    );
+    let opts = MotionOptions {
+        velocity_scale: f64::NAN,
+        ..MotionOptions::default()
+    };
+    assert_eq!(
+        arm.move_joints(&target(), &opts).await.unwrap_err().kind(),
+        ErrorKind::InvalidCommand
+    );
+    let e = arm
+        .control_gripper(GripperCommand::Width {
+            width: f64::NAN,
+            force: 10.0,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::InvalidCommand);
+    let e = arm
+        .control_gripper(GripperCommand::Width {
+            width: 0.2,
+            force: 10.0,
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::LimitViolation);
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    for (d, p) in arm.emulated_drives().iter().zip(&targets) {
+        let d = d.lock();
+        assert_eq!(d.position(), *p, "node {} moved", d.node());
+        assert_eq!(d.mode(), 1, "node {} left profile position", d.node());
+    }
+}
+
+pub async fn servo_streaming_follows_the_setpoints(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let q0 = arm.get_joint_positions().await.unwrap().into_vec();
+    let period = Duration::from_millis(4);
+    let mut iv = tokio::time::interval(period);
+    let steps = 250;
+    let mut last = q0.clone();
+    for k in 0..=steps {
+        iv.tick().await;
+        // A smooth 0.3 rad ramp (cosine blend) on every joint over 1 s.
+        let s = 0.5 - 0.5 * (std::f64::consts::PI * k as f64 / steps as f64).cos();
+        last = q0.iter().map(|q| q + 0.3 * s).collect();
+        arm.servo_joints(&JointPositions::new(last.clone()).unwrap())
+            .await
+            .unwrap();
+    }
+    assert_eq!(arm.status().await.unwrap().mode, Mode::Servoing);
+    for d in arm.emulated_drives().iter().take(6) {
+        assert_eq!(d.lock().mode(), 8, "CSP while servoing");
+    }
+    // Hold the last set-point for a few cycles; the drives settle on it.
+    for _ in 0..50 {
+        iv.tick().await;
+        arm.servo_joints(&JointPositions::new(last.clone()).unwrap())
+            .await
+            .unwrap();
+    }
+    let q = arm.get_joint_positions().await.unwrap();
+    assert!(
+        q.max_abs_diff(&JointPositions::new(last.clone()).unwrap()) < 1e-4,
+        "{q:?} vs {last:?}"
+    );
+    arm.stop().await.unwrap();
+    assert_eq!(arm.status().await.unwrap().mode, Mode::Stopped);
+    // A move after streaming goes back to profile position.
+    let out = arm
+        .move_joints(
+            &JointPositions::new(q0).unwrap(),
+            &MotionOptions::full_speed(),
+        )
+        .await
+        .unwrap();
+    assert!(out.reached);
+    assert_eq!(arm.emulated_drives()[0].lock().mode(), 1);
+}
+
+pub async fn an_injected_fault_stops_the_arm_until_reset(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    arm.emulated_drives()[3]
+        .lock()
+        .inject(InjectedFault::OverTemperature);
+    let st = wait_status(&arm, Duration::from_secs(2), |s| !s.faults.is_empty()).await;
+    assert_eq!(st.mode, Mode::Fault);
+    let f = &st.faults[0];
+    assert!(
+        f.source.contains("node 4") && f.source.contains("wrist_1_joint"),
+        "{f:?}"
+    );
+    assert_eq!(f.code, Some(0x4310));
+    assert!(f.message.contains("over-temperature"), "{f:?}");
+    let e = arm
+        .move_joints(&target(), &MotionOptions::default())
+        .await
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::DeviceFault, "{e}");
+    assert!(e.to_string().contains("wrist_1_joint"), "{e}");
+    arm.reset().await.unwrap();
+    let st = arm.status().await.unwrap();
+    assert!(st.faults.is_empty() && st.mode == Mode::Idle, "{st:?}");
+    assert!(
+        arm.move_joints(&target(), &MotionOptions::full_speed())
+            .await
+            .unwrap()
+            .reached
+    );
+
+    // A following error in the middle of a motion: the motion ends with the
+    // fault, the other drives are halted.
+    let back = JointPositions::new(vec![0.0; 6]).unwrap();
+    let opts = MotionOptions::default();
+    let (r, _) = tokio::join!(arm.move_joints(&back, &opts), async {
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        arm.emulated_drives()[1]
+            .lock()
+            .inject(InjectedFault::FollowingError);
+    });
+    let e = r.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::DeviceFault, "{e}");
+    assert!(e.to_string().contains("following error"), "{e}");
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    for d in arm.emulated_drives().iter() {
+        assert_eq!(
+            d.lock().velocity(),
+            0.0,
+            "node {} still moving",
+            d.lock().node()
+        );
+    }
+    arm.reset().await.unwrap();
+    assert!(
+        arm.move_joints(&back, &MotionOptions::full_speed())
+            .await
+            .unwrap()
+            .reached
+    );
+}
+
+pub async fn a_lost_node_is_detected_by_heartbeat_and_stops_motion(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let (goal, opts) = (target(), MotionOptions::default());
+    let (r, _) = tokio::join!(arm.move_joints(&goal, &opts), async {
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        arm.emulated_drives()[4].unplug();
+    });
+    let e = r.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::DeviceFault, "{e}");
+    assert!(
+        e.to_string().contains("node 5") && e.to_string().contains("heartbeat"),
+        "{e}"
+    );
+    let st = arm.status().await.unwrap();
+    assert_eq!(st.mode, Mode::Fault);
+    assert!(
+        st.faults
+            .iter()
+            .any(|f| f.source.contains("wrist_2_joint") && f.message.contains("heartbeat lost")),
+        "{st:?}"
+    );
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    for (i, d) in arm.emulated_drives().iter().enumerate() {
+        if i != 4 {
+            assert_eq!(d.lock().velocity(), 0.0, "node {} still moving", i + 1);
+        }
+    }
+    assert_eq!(
+        arm.servo_joints(&target()).await.unwrap_err().kind(),
+        ErrorKind::DeviceFault
+    );
+    // The node is gone: reset says which one does not answer.
+    let e = arm.reset().await.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
+    assert!(e.to_string().contains("node 5"), "{e}");
+}
+
+pub async fn emergency_stop_quick_stops_every_drive_until_reset(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let (goal, opts) = (target(), MotionOptions::default());
+    let (r, _) = tokio::join!(arm.move_joints(&goal, &opts), async {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        arm.emergency_stop().await.unwrap();
+    });
+    assert_eq!(r.unwrap_err().kind(), ErrorKind::EmergencyStopped);
+    for d in arm.emulated_drives().iter() {
+        let d = d.lock();
+        assert_eq!(
+            d.controlword(),
+            0x0002,
+            "node {} got a quick stop",
+            d.node()
+        );
+    }
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    for d in arm.emulated_drives().iter() {
+        assert_eq!(d.lock().state(), State::SwitchOnDisabled);
+    }
+    assert_eq!(arm.status().await.unwrap().mode, Mode::EmergencyStopped);
+    assert_eq!(
+        arm.move_joints(&target(), &MotionOptions::default())
+            .await
+            .unwrap_err()
+            .kind(),
+        ErrorKind::EmergencyStopped
+    );
+    assert_eq!(
+        arm.servo_joints(&target()).await.unwrap_err().kind(),
+        ErrorKind::EmergencyStopped
+    );
+    arm.reset().await.unwrap();
+    assert!(
+        arm.move_joints(&target(), &MotionOptions::full_speed())
+            .await
+            .unwrap()
+            .reached
+    );
+}
+
+pub async fn stop_halts_a_motion_in_progress(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let (goal, opts) = (target(), MotionOptions::default());
+    let (r, _) = tokio::join!(arm.move_joints(&goal, &opts), async {
+        tokio::time::sleep(Duration::from_millis(200)).await;
+        arm.stop().await.unwrap();
+    });
+    assert!(!r.unwrap().reached);
+    tokio::time::sleep(Duration::from_millis(1500)).await;
+    for d in arm.emulated_drives().iter() {
+        let d = d.lock();
+        assert_eq!(d.velocity(), 0.0);
+        assert_eq!(
+            d.state(),
+            State::OperationEnabled,
+            "halt keeps the drive enabled"
+        );
+        assert_eq!(d.controlword() & 0x0100, 0x0100);
+    }
+    assert_eq!(arm.status().await.unwrap().mode, Mode::Stopped);
+    assert!(
+        arm.move_joints(&target(), &MotionOptions::full_speed())
+            .await
+            .unwrap()
+            .reached
+    );
+}
+
+pub async fn an_sdo_abort_names_the_node_the_object_and_the_meaning(m: Medium) {
+    let bus = m.bus();
+    let _drive = spawn_drive(
+        bus.open().unwrap(),
+        Cia402Drive::new(DriveConfig::new(9)),
+        Duration::from_millis(1),
+    );
+    let timing = MasterTiming {
+        sdo_timeout: Duration::from_millis(300),
+        heartbeat_timeout: Duration::from_millis(600),
+    };
+    let master = CanOpenMaster::start(bus.open().unwrap(), &[(9, "node 9".into())], timing);
+    let e = master
+        .sdo_upload(9, SdoAddr::new(0x1018, 9))
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            SdoError::Abort {
+                node: 9,
+                code: 0x0609_0011,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    let msg = e.to_string();
+    assert!(
+        msg.contains("node 9")
+            && msg.contains("0x1018:09")
+            && msg.contains("sub-index does not exist"),
+        "{msg}"
+    );
+    let e = master
+        .sdo_download(9, SdoAddr::new(0x6041, 0), &[0, 0])
+        .await
+        .unwrap_err();
+    assert!(e.to_string().contains("read-only"), "{e}");
+    // A segmented upload works over the same path.
+    let name = master.sdo_upload(9, SdoAddr::new(0x1008, 0)).await.unwrap();
+    assert_eq!(name, b"armkit emulated CiA 402 drive");
+}
+
+/// A device that answers every SDO request with a truncated reply.
+async fn garbage_server(port: std::sync::Arc<dyn CanPort>, node: u8) {
+    loop {
+        if let Ok(f) = port.recv(Duration::from_secs(3600)).await
+            && f.id() == 0x600 + u16::from(node)
+        {
+            let _ = port
+                .send(CanFrame::new(0x580 + u16::from(node), &[0x4B, 0x00]).unwrap())
+                .await;
+        }
+    }
+}
+
+pub async fn a_malformed_sdo_reply_is_an_error_not_a_panic(m: Medium) {
+    let bus = m.bus();
+    let task = tokio::spawn(garbage_server(bus.open().unwrap(), 1));
+    let mut text = ur5e_toml(&m, false);
+    // Only node 1: cut the joints after the first.
+    text = text.replace("[gripper]\nnode = 7\ncounts_per_m = 1000000\n", "");
+    let arm = CanArm::new(settings(&text), bus).unwrap();
+    let e = arm.connect().await.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Communication, "{e}");
+    assert!(
+        e.to_string().contains("node 1") && e.to_string().contains("malformed"),
+        "{e}"
+    );
+    task.abort();
+}
+
+pub async fn stray_frames_are_ignored_and_counted(m: Medium) {
+    let arm = ur5e(&m);
+    arm.connect().await.unwrap();
+    let before = arm.ignored_frames().unwrap();
+    let stray = arm.bus().open().unwrap();
+    stray
+        .send(CanFrame::new(0x181, &[1, 2, 3]).unwrap())
+        .await
+        .unwrap(); // TPDO1 of node 1, DLC 3
+    stray
+        .send(CanFrame::new(0x701, &[]).unwrap())
+        .await
+        .unwrap(); // heartbeat, DLC 0
+    stray
+        .send(CanFrame::new(0x1A5, &[0; 8]).unwrap())
+        .await
+        .unwrap(); // node 37: unknown
+    stray
+        .send(CanFrame::new(0x7FF, &[0; 2]).unwrap())
+        .await
+        .unwrap();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(2);
+    loop {
+        let now = arm.ignored_frames().unwrap();
+        if now.bad_dlc >= before.bad_dlc + 2 && now.unknown_id >= before.unknown_id + 2 {
+            break;
+        }
+        assert!(tokio::time::Instant::now() < deadline, "{now:?}");
+        tokio::time::sleep(Duration::from_millis(5)).await;
+    }
+    assert!(arm.status().await.unwrap().faults.is_empty());
+    assert!(
+        arm.move_joints(&target(), &MotionOptions::full_speed())
+            .await
+            .unwrap()
+            .reached
+    );
+}
+
+pub async fn a_silent_bus_ends_in_a_timeout_naming_the_node(m: Medium) {
+    let arm = CanArm::new(settings(&ur5e_toml(&m, false)), m.bus()).unwrap();
+    let e = arm.connect().await.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Timeout, "{e}");
+    assert!(
+        e.to_string().contains("node 1") && e.to_string().contains("0x1000:00"),
+        "{e}"
+    );
+    assert!(!arm.status().await.unwrap().connected);
+}
+
+pub async fn the_mit_arm_comes_up_moves_and_reports_faults(m: Medium) {
+    let arm = mit_arm(&m);
+    arm.connect().await.unwrap();
+    for mo in arm.emulated_motors().iter() {
+        assert!(mo.lock().enabled());
+    }
+    let opts = MotionOptions::default();
+    let goal = JointPositions::new(vec![0.5, -0.4, 0.3, 0.2, -0.1, 0.6]).unwrap();
+    let out = arm.move_joints(&goal, &opts).await.unwrap();
+    assert!(out.reached, "{out:?}");
+    let st = arm.get_joint_state().await.unwrap();
+    assert!(st.positions.max_abs_diff(&goal) <= opts.tolerance, "{st:?}");
+    assert!(st.efforts.is_some());
+    // Joint 2 runs with sign -1: its motor sits at +0.4 rad.
+    assert!((arm.emulated_motors()[1].lock().position() - 0.4).abs() < 2e-3);
+    // The last command went out with the configured gains.
+    let c = arm.emulated_motors()[0].lock().last_command();
+    assert!(
+        (c.kp - 80.0).abs() < 0.2 && (c.kd - 2.0).abs() < 0.01,
+        "{c:?}"
+    );
+    // Servo streaming.
+    let mut iv = tokio::time::interval(Duration::from_millis(2));
+    for k in 0..=200 {
+        iv.tick().await;
+        let s = k as f64 / 200.0;
+        let sp: Vec<f64> = goal.as_slice().iter().map(|q| q - 0.2 * s).collect();
+        arm.servo_joints(&JointPositions::new(sp).unwrap())
+            .await
+            .unwrap();
+    }
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let q = arm.get_joint_positions().await.unwrap();
+    let want: Vec<f64> = goal.as_slice().iter().map(|q| q - 0.2).collect();
+    assert!(
+        q.max_abs_diff(&JointPositions::new(want).unwrap()) < 2e-3,
+        "{q:?}"
+    );
+    // Refusals.
+    let e = arm
+        .move_joints(&JointPositions::new(vec![3.0; 6]).unwrap(), &opts)
+        .await
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::LimitViolation);
+    assert_eq!(
+        arm.control_gripper(GripperCommand::Open)
+            .await
+            .unwrap_err()
+            .kind(),
+        ErrorKind::Unsupported
+    );
+    // E-stop: damping only, refused until reset.
+    arm.emergency_stop().await.unwrap();
+    tokio::time::sleep(Duration::from_millis(50)).await;
+    let c = arm.emulated_motors()[0].lock().last_command();
+    assert_eq!(c.kp, 0.0);
+    assert_eq!(
+        arm.move_joints(&goal, &opts).await.unwrap_err().kind(),
+        ErrorKind::EmergencyStopped
+    );
+    arm.reset().await.unwrap();
+    assert!(arm.move_joints(&goal, &opts).await.unwrap().reached);
+    // Over-temperature on joint 6 (CubeMars): a fault naming it, motion refused.
+    arm.emulated_motors()[5].lock().inject_over_temperature();
+    let st = wait_status(&arm, Duration::from_secs(2), |s| !s.faults.is_empty()).await;
+    assert!(
+        st.faults[0].source.contains("j6") && st.faults[0].message.contains("over-temperature"),
+        "{st:?}"
+    );
+    assert_eq!(
+        arm.move_joints(&goal, &opts).await.unwrap_err().kind(),
+        ErrorKind::DeviceFault
+    );
+    arm.reset().await.unwrap();
+    assert!(arm.status().await.unwrap().faults.is_empty());
+    // A motor that stops answering is a fault too.
+    arm.emulated_motors()[3].unplug();
+    let st = wait_status(&arm, Duration::from_secs(2), |s| !s.faults.is_empty()).await;
+    assert!(
+        st.faults[0].source.contains("j4") && st.faults[0].message.contains("no reply"),
+        "{st:?}"
+    );
+    arm.disconnect().await.unwrap();
+}
+
+pub async fn a_missing_interface_is_a_configuration_error_naming_it() {
+    let e = BusSpec::SocketCan("armkit_nope0".into())
+        .open()
+        .unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::Configuration, "{e}");
+    assert!(e.to_string().contains("armkit_nope0"), "{e}");
+}
