@@ -423,6 +423,9 @@ fn clear_hardware(
             }
         }
     }
+    // Judge by a fresh read only: earlier replies were flagged before the
+    // clearing.
+    let _ = bus.take_hardware_alerts();
     let _ = bus.sync_read(ids, regs(p).health)?;
     Ok(collect_faults(bus))
 }
