@@ -85,8 +85,8 @@ enum Waited {
 ///   every SYNC an RPDO1 per joint with the latest set-point and controlword
 ///   0x0F; TPDO1/TPDO2 bring back statusword, position and velocity.
 /// - **`stop()`**: the RPDO stream ends and every drive (gripper included)
-///   gets controlword 0x010F (halt, bit 8): it decelerates on its profile
-///   deceleration and holds, still enabled.
+///   gets 0x6084 = the joint's max acceleration, then controlword 0x010F
+///   (halt, bit 8): it decelerates at that rate and holds, still enabled.
 /// - **`emergency_stop()`**: the RPDO stream ends and every drive (joints
 ///   in order, then the gripper) gets an SDO expedited download of
 ///   controlword 0x6040:00 = 0x0002, quick stop, i.e. the frame
@@ -521,11 +521,15 @@ impl CanArm {
     async fn halt_all(&self, m: &CanOpenMaster) -> Result<()> {
         let mut first = None;
         for a in self.axes() {
+            // Brake at the joint's full acceleration, not the (possibly
+            // scaled-down) profile of the motion being stopped.
+            let dec = a.units.magnitude_to_counts(a.max_acceleration);
             let word = cw::ENABLE_OPERATION | cw::HALT;
-            if let Err(e) = self
-                .write(m, a, obj::CONTROLWORD, &word.to_le_bytes())
-                .await
-            {
+            let r = async {
+                self.write(m, a, obj::PROFILE_DECELERATION, &dec.to_le_bytes()).await?;
+                self.write(m, a, obj::CONTROLWORD, &word.to_le_bytes()).await
+            };
+            if let Err(e) = r.await {
                 first.get_or_insert(e);
             }
         }
