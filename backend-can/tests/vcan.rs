@@ -31,7 +31,9 @@ fn vcan_available(test: &str) -> bool {
         Ok(_) => true,
         Err(e) if required => panic!("{test}: ARMKIT_VCAN_REQUIRED=1 but {e}"),
         Err(e) => {
-            eprintln!("VCAN-SKIPPED {test}: {e}; run through scripts/vcan-runner.sh (see scripts/test.sh)");
+            eprintln!(
+                "VCAN-SKIPPED {test}: {e}; run through scripts/vcan-runner.sh (see scripts/test.sh)"
+            );
             false
         }
     }

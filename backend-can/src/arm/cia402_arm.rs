@@ -526,8 +526,10 @@ impl CanArm {
             let dec = a.units.magnitude_to_counts(a.max_acceleration);
             let word = cw::ENABLE_OPERATION | cw::HALT;
             let r = async {
-                self.write(m, a, obj::PROFILE_DECELERATION, &dec.to_le_bytes()).await?;
-                self.write(m, a, obj::CONTROLWORD, &word.to_le_bytes()).await
+                self.write(m, a, obj::PROFILE_DECELERATION, &dec.to_le_bytes())
+                    .await?;
+                self.write(m, a, obj::CONTROLWORD, &word.to_le_bytes())
+                    .await
             };
             if let Err(e) = r.await {
                 first.get_or_insert(e);
@@ -618,6 +620,9 @@ impl CanArm {
             self.write(m, a, obj::TARGET_POSITION, &t.to_le_bytes())
                 .await?;
         }
+        if let Some(w) = self.interrupted(&m.view(), generation) {
+            return Ok((w, start.elapsed()));
+        }
         let go = cw::ENABLE_OPERATION | cw::NEW_SET_POINT | cw::CHANGE_IMMEDIATELY;
         for a in axes {
             self.write(m, a, obj::CONTROLWORD, &go.to_le_bytes())
@@ -625,19 +630,30 @@ impl CanArm {
         }
         let t = self.settings.timing.transition_timeout;
         for a in axes {
+            // Also stop polling when the drive leaves Operation Enabled (a
+            // fault, a quick stop): then say why, not "no acknowledge".
             let r = self
-                .poll_statusword(m, a, t, |s| s & sw::SET_POINT_ACK != 0)
+                .poll_statusword(m, a, t, |s| {
+                    s & sw::SET_POINT_ACK != 0
+                        || State::from_statusword(s) != State::OperationEnabled
+                })
                 .await?;
-            if let Err(s) = r {
-                return Err(RobotError::Timeout {
-                    operation: format!("new set-point on {}", a.label),
-                    waited: t,
-                    pending: vec![a.label.clone()],
-                    detail: format!(
-                        "statusword 0x{s:04X} ({}) never acknowledged the set-point (bit 12)",
-                        State::from_statusword(s)
-                    ),
-                });
+            if let Some(w) = self.interrupted(&m.view(), generation) {
+                return Ok((w, start.elapsed()));
+            }
+            match r {
+                Ok(s) if s & sw::SET_POINT_ACK != 0 => {}
+                Ok(s) | Err(s) => {
+                    return Err(RobotError::Timeout {
+                        operation: format!("new set-point on {}", a.label),
+                        waited: t,
+                        pending: vec![a.label.clone()],
+                        detail: format!(
+                            "statusword 0x{s:04X} ({}) did not acknowledge the set-point (bit 12)",
+                            State::from_statusword(s)
+                        ),
+                    });
+                }
             }
             self.write(m, a, obj::CONTROLWORD, &cw::ENABLE_OPERATION.to_le_bytes())
                 .await?;
@@ -651,14 +667,8 @@ impl CanArm {
         let remaining = timeout.saturating_sub(start.elapsed());
         let waited = m
             .wait_until(remaining, |v| {
-                if self.estop.load(Ordering::SeqCst) {
-                    return Some(Waited::EmergencyStopped);
-                }
-                if self.stop_gen.load(Ordering::SeqCst) != generation {
-                    return Some(Waited::Stopped);
-                }
-                if let Some(f) = self.faults_of(v).into_iter().next() {
-                    return Some(Waited::Fault(f.source, f.message));
+                if let Some(w) = self.interrupted(v, generation) {
+                    return Some(w);
                 }
                 let all = axes.iter().zip(targets).zip(&seq).zip(tolerance).all(
                     |(((a, &t), &c), tol)| {
@@ -704,6 +714,21 @@ impl CanArm {
                 })
             }
         }
+    }
+
+    /// Why a motion started at `generation` must end now, if it must: the
+    /// e-stop, a stop, a fault.
+    fn interrupted(&self, v: &BusView, generation: u64) -> Option<Waited> {
+        if self.estop.load(Ordering::SeqCst) {
+            return Some(Waited::EmergencyStopped);
+        }
+        if self.stop_gen.load(Ordering::SeqCst) != generation {
+            return Some(Waited::Stopped);
+        }
+        self.faults_of(v)
+            .into_iter()
+            .next()
+            .map(|f| Waited::Fault(f.source, f.message))
     }
 
     fn positions_of(&self, v: &BusView) -> Result<(Vec<f64>, Vec<f64>)> {

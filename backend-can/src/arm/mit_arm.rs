@@ -40,6 +40,11 @@ struct Shared {
     setpoint: Vec<f64>,
     velocity_ff: Vec<f64>,
     trajectory: Option<(TrapezoidalMove, Instant)>,
+    /// Host-side integral correction per motor, rad (see `control_loop`).
+    bias: Vec<f64>,
+    /// The motor target of the previous cycle: the trim only runs while it
+    /// is steady, so a moving stream never winds it up.
+    last_target: Vec<f64>,
     /// E-stop: damping only.
     damping: bool,
     faults: Vec<Fault>,
@@ -62,6 +67,11 @@ impl Drop for Session {
         }
     }
 }
+
+/// The integral trim's gain, 1/s.
+const BIAS_GAIN: f64 = 4.0;
+/// The integral trim's bound, rad.
+const BIAS_MAX: f64 = 0.02;
 
 fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
     m.lock().unwrap_or_else(|e| e.into_inner())
@@ -362,10 +372,17 @@ fn control_loop(
             {
                 let mut sh = lock(&shared);
                 let sh = &mut *sh;
+                let mut holding = true;
                 if let Some((traj, t0)) = &sh.trajectory {
-                    let t = now.duration_since(*t0).as_secs_f64().min(traj.duration());
-                    traj.sample(t, &mut sh.setpoint, &mut sh.velocity_ff);
+                    let t = now.duration_since(*t0).as_secs_f64();
+                    holding = t >= traj.duration();
+                    traj.sample(
+                        t.min(traj.duration()),
+                        &mut sh.setpoint,
+                        &mut sh.velocity_ff,
+                    );
                 }
+                let dt = period.as_secs_f64();
                 for (i, j) in joints.iter().enumerate() {
                     let m = &mut sh.motors[i];
                     if !m.lost
@@ -383,7 +400,7 @@ fn control_loop(
                             ),
                         });
                     }
-                    let m = &sh.motors[i];
+                    let m = sh.motors[i].clone();
                     let faulted = !sh.faults.is_empty();
                     let cmd = if sh.damping || (faulted && m.position.is_some()) {
                         // Damping only; on a fault hold where the joint is.
@@ -395,8 +412,23 @@ fn control_loop(
                             torque: 0.0,
                         }
                     } else {
+                        // While holding, a slow integrator trims the static
+                        // offset that PD control leaves: MIT frames cannot
+                        // encode an exact zero velocity or torque (12-bit
+                        // codes straddle 0), and real joints add friction
+                        // and gravity. Bounded to ±BIAS_MAX.
+                        let want = j.to_motor(sh.setpoint[i]);
+                        let steady = (want - sh.last_target[i]).abs() < 1e-9;
+                        sh.last_target[i] = want;
+                        if holding
+                            && steady
+                            && let Some(p) = m.position
+                        {
+                            sh.bias[i] = (sh.bias[i] + BIAS_GAIN * (want - p) * dt)
+                                .clamp(-BIAS_MAX, BIAS_MAX);
+                        }
                         MitCommand {
-                            position: j.to_motor(sh.setpoint[i]),
+                            position: want + sh.bias[i],
                             velocity: j.sign * sh.velocity_ff[i],
                             kp: j.kp,
                             kd: j.kd,
@@ -454,6 +486,8 @@ impl RobotInterface for MitArm {
             setpoint: vec![0.0; n],
             velocity_ff: vec![0.0; n],
             trajectory: None,
+            bias: vec![0.0; n],
+            last_target: vec![f64::NAN; n],
             damping: false,
             faults: Vec::new(),
             ignored: IgnoredFrames::default(),
@@ -735,6 +769,7 @@ impl RobotInterface for MitArm {
             sh.velocity_ff.iter_mut().for_each(|v| *v = 0.0);
             sh.trajectory = None;
             sh.damping = false;
+            sh.bias.iter_mut().for_each(|b| *b = 0.0);
         }
         self.estop.store(false, Ordering::SeqCst);
         *lock(&self.mode) = Mode::Idle;

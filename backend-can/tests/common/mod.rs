@@ -105,8 +105,9 @@ pub fn ur5e_toml(medium: &Medium, emulate: bool) -> String {
 
 pub fn mit_toml(medium: &Medium) -> String {
     let mut s = format!(
-        "protocol = \"mit\"\ninterface = \"{}\"\ncycle_ms = 2.0\nreply_timeout_ms = {}\n[emulator]\ntick_ms = {}\n",
+        "protocol = \"mit\"\ninterface = \"{}\"\ncycle_ms = {}\nreply_timeout_ms = {}\n[emulator]\ntick_ms = {}\n",
         medium.interface(),
+        if medium.slow() { 4.0 } else { 2.0 },
         if medium.slow() { 300 } else { 100 },
         medium.tick_ms()
     );
@@ -147,6 +148,27 @@ pub fn mit_arm(medium: &Medium) -> MitArm {
 
 fn target() -> JointPositions {
     JointPositions::new(vec![0.4, -0.6, 0.8, -0.3, 0.5, -0.7]).unwrap()
+}
+
+/// Waits (bounded) until the emulated joint drives are moving, so that a
+/// fault, stop or e-stop lands mid-motion whatever the clock's speed.
+async fn wait_moving(arm: &CanArm) {
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
+    loop {
+        if arm
+            .emulated_drives()
+            .iter()
+            .take(6)
+            .any(|d| d.lock().velocity().abs() > 1000.0)
+        {
+            return;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "the arm never started moving"
+        );
+        tokio::time::sleep(Duration::from_millis(2)).await;
+    }
 }
 
 async fn wait_status(
@@ -384,7 +406,7 @@ pub async fn an_injected_fault_stops_the_arm_until_reset(m: Medium) {
     let back = JointPositions::new(vec![0.0; 6]).unwrap();
     let opts = MotionOptions::default();
     let (r, _) = tokio::join!(arm.move_joints(&back, &opts), async {
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        wait_moving(&arm).await;
         arm.emulated_drives()[1]
             .lock()
             .inject(InjectedFault::FollowingError);
@@ -415,7 +437,7 @@ pub async fn a_lost_node_is_detected_by_heartbeat_and_stops_motion(m: Medium) {
     arm.connect().await.unwrap();
     let (goal, opts) = (target(), MotionOptions::default());
     let (r, _) = tokio::join!(arm.move_joints(&goal, &opts), async {
-        tokio::time::sleep(Duration::from_millis(300)).await;
+        wait_moving(&arm).await;
         arm.emulated_drives()[4].unplug();
     });
     let e = r.unwrap_err();
@@ -453,7 +475,7 @@ pub async fn emergency_stop_quick_stops_every_drive_until_reset(m: Medium) {
     arm.connect().await.unwrap();
     let (goal, opts) = (target(), MotionOptions::default());
     let (r, _) = tokio::join!(arm.move_joints(&goal, &opts), async {
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        wait_moving(&arm).await;
         arm.emergency_stop().await.unwrap();
     });
     assert_eq!(r.unwrap_err().kind(), ErrorKind::EmergencyStopped);
@@ -496,7 +518,7 @@ pub async fn stop_halts_a_motion_in_progress(m: Medium) {
     arm.connect().await.unwrap();
     let (goal, opts) = (target(), MotionOptions::default());
     let (r, _) = tokio::join!(arm.move_joints(&goal, &opts), async {
-        tokio::time::sleep(Duration::from_millis(200)).await;
+        wait_moving(&arm).await;
         arm.stop().await.unwrap();
     });
     assert!(!r.unwrap().reached);
@@ -674,13 +696,21 @@ pub async fn the_mit_arm_comes_up_moves_and_reports_faults(m: Medium) {
             .await
             .unwrap();
     }
-    tokio::time::sleep(Duration::from_millis(500)).await;
-    let q = arm.get_joint_positions().await.unwrap();
+    // The joints settle on the last set-point (bounded wait).
     let want: Vec<f64> = goal.as_slice().iter().map(|q| q - 0.2).collect();
-    assert!(
-        q.max_abs_diff(&JointPositions::new(want).unwrap()) < 2e-3,
-        "{q:?}"
-    );
+    let want = JointPositions::new(want).unwrap();
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(3);
+    loop {
+        tokio::time::sleep(Duration::from_millis(20)).await;
+        let q = arm.get_joint_positions().await.unwrap();
+        if q.max_abs_diff(&want) < 1e-3 {
+            break;
+        }
+        assert!(
+            tokio::time::Instant::now() < deadline,
+            "{q:?} did not settle on {want:?}"
+        );
+    }
     // Refusals.
     let e = arm
         .move_joints(&JointPositions::new(vec![3.0; 6]).unwrap(), &opts)
