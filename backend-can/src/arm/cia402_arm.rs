@@ -731,6 +731,39 @@ impl CanArm {
             .map(|f| Waited::Fault(f.source, f.message))
     }
 
+    /// [`pp_move`](Self::pp_move), halting every drive if it fails part
+    /// way (a drive that stops answering, a refused write): nothing keeps
+    /// moving on a half-commanded motion.
+    #[allow(clippy::too_many_arguments)]
+    async fn pp_move_or_halt(
+        &self,
+        s: &Session,
+        axes: &[&Axis],
+        targets: &[i32],
+        velocity_scale: f64,
+        acceleration_scale: f64,
+        timeout: Duration,
+        tolerance: &[f64],
+        names: &[String],
+    ) -> Result<(Waited, Duration)> {
+        let r = self
+            .pp_move(
+                s,
+                axes,
+                targets,
+                velocity_scale,
+                acceleration_scale,
+                timeout,
+                tolerance,
+                names,
+            )
+            .await;
+        if r.is_err() {
+            let _ = self.halt_all(&s.master).await;
+        }
+        r
+    }
+
     fn positions_of(&self, v: &BusView) -> Result<(Vec<f64>, Vec<f64>)> {
         let mut q = Vec::with_capacity(self.joints.len());
         let mut qd = Vec::with_capacity(self.joints.len());
@@ -941,7 +974,7 @@ impl RobotInterface for CanArm {
         let tol = vec![options.tolerance; axes.len()];
         let names: Vec<String> = self.model.joints.iter().map(|j| j.name.clone()).collect();
         let r = self
-            .pp_move(
+            .pp_move_or_halt(
                 &s,
                 &axes,
                 &counts,

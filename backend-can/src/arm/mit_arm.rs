@@ -230,6 +230,12 @@ impl MitArm {
                 .await
                 .map_err(|e| transport_error(&self.label(i), e))?;
             let deadline = Instant::now() + timeout;
+            let family = j.model.family();
+            // The answer is the first newer reply without a fault (and, for
+            // Damiao, in the wanted enable state). Replies to commands sent
+            // before this frame may still report an old fault: they do not
+            // count, but if nothing better arrives the fault is the error.
+            let mut last_fault = None;
             loop {
                 let notified = s.notify.notified();
                 tokio::pin!(notified);
@@ -237,9 +243,8 @@ impl MitArm {
                 {
                     let sh = lock(&s.shared);
                     let m = &sh.motors[i];
-                    let family = j.model.family();
                     if m.replies > before {
-                        if let Some(f) = (mit::MitReply {
+                        let fault = mit::MitReply {
                             id: 0,
                             position: 0.0,
                             velocity: 0.0,
@@ -247,26 +252,32 @@ impl MitArm {
                             error: m.error,
                             temp_mos: m.temperature,
                             temp_rotor: None,
-                        })
-                        .fault(family)
-                        {
-                            return Err(RobotError::DeviceFault {
-                                device: self.label(i),
-                                detail: format!(
+                        }
+                        .fault(family);
+                        match fault {
+                            Some(f) => {
+                                last_fault = Some(format!(
                                     "reports {f} (error 0x{:X}, {} °C)",
                                     m.error, m.temperature
-                                ),
-                            });
-                        }
-                        if want_enabled.is_none()
-                            || m.enabled.is_none()
-                            || m.enabled == want_enabled
-                        {
-                            break;
+                                ));
+                            }
+                            None if want_enabled.is_none()
+                                || m.enabled.is_none()
+                                || m.enabled == want_enabled =>
+                            {
+                                break;
+                            }
+                            None => {}
                         }
                     }
                 }
                 if tokio::time::timeout_at(deadline, notified).await.is_err() {
+                    if let Some(detail) = last_fault {
+                        return Err(RobotError::DeviceFault {
+                            device: self.label(i),
+                            detail,
+                        });
+                    }
                     return Err(RobotError::Timeout {
                         operation: format!("enable {}", self.label(i)),
                         waited: timeout,
@@ -757,12 +768,18 @@ impl RobotInterface for MitArm {
     async fn reset(&self) -> Result<()> {
         let s = self.session()?;
         let _guard = self.motion.lock().await;
+        self.handshake(&s, ENABLE, Some(true)).await?;
         {
+            // Every reply before the enable answers has been seen: the
+            // faults they carried are history now.
             let mut sh = lock(&s.shared);
             sh.faults.clear();
-            sh.motors.iter_mut().for_each(|m| m.lost = false);
+            let now = Instant::now();
+            sh.motors.iter_mut().for_each(|m| {
+                m.lost = false;
+                m.last_reply = Some(now);
+            });
         }
-        self.handshake(&s, ENABLE, Some(true)).await?;
         {
             let mut sh = lock(&s.shared);
             sh.setpoint = self.measured(&sh)?;

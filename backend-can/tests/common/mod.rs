@@ -150,17 +150,16 @@ fn target() -> JointPositions {
     JointPositions::new(vec![0.4, -0.6, 0.8, -0.3, 0.5, -0.7]).unwrap()
 }
 
-/// Waits (bounded) until the emulated joint drives are moving, so that a
-/// fault, stop or e-stop lands mid-motion whatever the clock's speed.
+/// Waits (bounded) until every emulated joint drive is moving with the
+/// set-point handshake done (controlword back to 0x0F), so that a fault,
+/// stop or e-stop lands mid-motion whatever the clock's speed.
 async fn wait_moving(arm: &CanArm) {
     let deadline = tokio::time::Instant::now() + Duration::from_secs(10);
     loop {
-        if arm
-            .emulated_drives()
-            .iter()
-            .take(6)
-            .any(|d| d.lock().velocity().abs() > 1000.0)
-        {
+        if arm.emulated_drives().iter().take(6).all(|d| {
+            let d = d.lock();
+            d.velocity().abs() > 1000.0 && d.controlword() == 0x000F
+        }) {
             return;
         }
         assert!(
