@@ -55,7 +55,7 @@ impl CalibrationOperator for Console {
 
     async fn sweep_done(&mut self, ranges: &[(i32, i32)]) -> bool {
         self.shown += 1;
-        if self.shown % 10 == 0 {
+        if self.shown.is_multiple_of(10) {
             let line: Vec<String> = ranges
                 .iter()
                 .map(|(a, b)| format!("{a:>4}..{b:<4}"))
