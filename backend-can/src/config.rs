@@ -505,9 +505,9 @@ impl CanSettings {
                     let reply_id = j.reply_id.unwrap_or(j.id + 0x10);
                     claim(j.id, format!("joint `{}`", j.name))?;
                     claim(reply_id, format!("joint `{}` (reply)", j.name))?;
-                    if !(j.kp.is_finite() && (0.0..=crate::mit::KP_MAX).contains(&j.kp))
-                        || !(j.kd.is_finite() && (0.0..=crate::mit::KD_MAX).contains(&j.kd))
-                    {
+                    let kp_ok = (0.0..=crate::mit::KP_MAX).contains(&j.kp);
+                    let kd_ok = (0.0..=crate::mit::KD_MAX).contains(&j.kd);
+                    if !kp_ok || !kd_ok {
                         return Err(bad(format!(
                             "joint `{}`: kp {} / kd {} outside 0..=500 / 0..=5",
                             j.name, j.kp, j.kd
@@ -541,7 +541,7 @@ impl CanSettings {
                     };
                     let lim = model.limits();
                     for q in [spec.lower, spec.upper] {
-                        if !(mj.to_motor(q).abs() <= lim.p_max) {
+                        if mj.to_motor(q).is_nan() || mj.to_motor(q).abs() > lim.p_max {
                             return Err(bad(format!(
                                 "joint `{}`: limit {q} rad maps to motor position {} rad, outside the {} range ±{} rad",
                                 mj.name,

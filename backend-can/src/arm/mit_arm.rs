@@ -295,75 +295,73 @@ impl MitArm {
     }
 }
 
-fn rx_loop(
+async fn rx_loop(
     port: Arc<dyn CanPort>,
     shared: Arc<Mutex<Shared>>,
     notify: Arc<Notify>,
     joints: Vec<MitJoint>,
     labels: Vec<String>,
-) -> impl std::future::Future<Output = ()> {
-    async move {
-        loop {
-            let f = match port.recv(Duration::from_millis(50)).await {
-                Ok(f) => f,
-                Err(TransportError::Timeout { .. }) => continue,
-                Err(e) => {
-                    tracing::error!(error = %e, "CAN receive failed");
-                    tokio::time::sleep(Duration::from_millis(50)).await;
-                    continue;
-                }
-            };
-            let mut sh = lock(&shared);
-            let Some(i) = joints.iter().position(|j| {
-                j.reply_id == f.id() && {
-                    // Replies on a shared id say which motor in B0.
-                    let b0 = f.raw()[0];
-                    match j.model.family() {
-                        MitFamily::Damiao => (b0 & 0x0F) == (j.command_id as u8 & 0x0F),
-                        MitFamily::CubeMars => b0 == j.command_id as u8,
-                    }
-                }
-            }) else {
-                if joints.iter().any(|j| j.reply_id == f.id()) && f.dlc() != 8 {
-                    sh.ignored.bad_dlc += 1;
-                } else {
-                    sh.ignored.unknown_id += 1;
-                }
+) {
+    loop {
+        let f = match port.recv(Duration::from_millis(50)).await {
+            Ok(f) => f,
+            Err(TransportError::Timeout { .. }) => continue,
+            Err(e) => {
+                tracing::error!(error = %e, "CAN receive failed");
+                tokio::time::sleep(Duration::from_millis(50)).await;
                 continue;
-            };
-            let j = &joints[i];
-            let family = j.model.family();
-            let Some(r) = mit::decode_reply(f.data(), family, &j.limits()) else {
-                sh.ignored.bad_dlc += 1;
-                continue;
-            };
-            let m = &mut sh.motors[i];
-            m.position = Some(r.position);
-            m.velocity = r.velocity;
-            m.torque = r.torque;
-            m.temperature = r.temp_mos;
-            m.error = r.error;
-            m.enabled = r.enabled(family);
-            m.replies += 1;
-            m.last_reply = Some(Instant::now());
-            if let Some(what) = r.fault(family) {
-                let source = labels[i].clone();
-                if !sh.faults.iter().any(|f| f.source == source) {
-                    tracing::error!("{source}: {what}");
-                    sh.faults.push(Fault {
-                        source,
-                        code: Some(u32::from(r.error)),
-                        message: format!("{what} (error 0x{:X}, {} °C)", r.error, r.temp_mos),
-                    });
+            }
+        };
+        let mut sh = lock(&shared);
+        let Some(i) = joints.iter().position(|j| {
+            j.reply_id == f.id() && {
+                // Replies on a shared id say which motor in B0.
+                let b0 = f.raw()[0];
+                match j.model.family() {
+                    MitFamily::Damiao => (b0 & 0x0F) == (j.command_id as u8 & 0x0F),
+                    MitFamily::CubeMars => b0 == j.command_id as u8,
                 }
             }
-            drop(sh);
-            notify.notify_waiters();
+        }) else {
+            if joints.iter().any(|j| j.reply_id == f.id()) && f.dlc() != 8 {
+                sh.ignored.bad_dlc += 1;
+            } else {
+                sh.ignored.unknown_id += 1;
+            }
+            continue;
+        };
+        let j = &joints[i];
+        let family = j.model.family();
+        let Some(r) = mit::decode_reply(f.data(), family, &j.limits()) else {
+            sh.ignored.bad_dlc += 1;
+            continue;
+        };
+        let m = &mut sh.motors[i];
+        m.position = Some(r.position);
+        m.velocity = r.velocity;
+        m.torque = r.torque;
+        m.temperature = r.temp_mos;
+        m.error = r.error;
+        m.enabled = r.enabled(family);
+        m.replies += 1;
+        m.last_reply = Some(Instant::now());
+        if let Some(what) = r.fault(family) {
+            let source = labels[i].clone();
+            if !sh.faults.iter().any(|f| f.source == source) {
+                tracing::error!("{source}: {what}");
+                sh.faults.push(Fault {
+                    source,
+                    code: Some(u32::from(r.error)),
+                    message: format!("{what} (error 0x{:X}, {} °C)", r.error, r.temp_mos),
+                });
+            }
         }
+        drop(sh);
+        notify.notify_waiters();
     }
 }
 
-fn control_loop(
+async fn control_loop(
     port: Arc<dyn CanPort>,
     shared: Arc<Mutex<Shared>>,
     notify: Arc<Notify>,
@@ -371,97 +369,92 @@ fn control_loop(
     labels: Vec<String>,
     period: Duration,
     reply_timeout: Duration,
-) -> impl std::future::Future<Output = ()> {
-    async move {
-        let mut iv = tokio::time::interval(period);
-        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        let mut frames = Vec::with_capacity(joints.len());
-        loop {
-            iv.tick().await;
-            let now = Instant::now();
-            let mut changed = false;
-            {
-                let mut sh = lock(&shared);
-                let sh = &mut *sh;
-                let mut holding = true;
-                if let Some((traj, t0)) = &sh.trajectory {
-                    let t = now.duration_since(*t0).as_secs_f64();
-                    holding = t >= traj.duration();
-                    traj.sample(
-                        t.min(traj.duration()),
-                        &mut sh.setpoint,
-                        &mut sh.velocity_ff,
-                    );
+) {
+    let mut iv = tokio::time::interval(period);
+    iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let mut frames = Vec::with_capacity(joints.len());
+    loop {
+        iv.tick().await;
+        let now = Instant::now();
+        let mut changed = false;
+        {
+            let mut sh = lock(&shared);
+            let sh = &mut *sh;
+            let mut holding = true;
+            if let Some((traj, t0)) = &sh.trajectory {
+                let t = now.duration_since(*t0).as_secs_f64();
+                holding = t >= traj.duration();
+                traj.sample(
+                    t.min(traj.duration()),
+                    &mut sh.setpoint,
+                    &mut sh.velocity_ff,
+                );
+            }
+            let dt = period.as_secs_f64();
+            for (i, j) in joints.iter().enumerate() {
+                let m = &mut sh.motors[i];
+                if !m.lost
+                    && m.last_reply
+                        .is_some_and(|t| now.duration_since(t) > reply_timeout)
+                {
+                    m.lost = true;
+                    changed = true;
+                    sh.faults.push(Fault {
+                        source: labels[i].clone(),
+                        code: None,
+                        message: format!("no reply for more than {} ms", reply_timeout.as_millis()),
+                    });
                 }
-                let dt = period.as_secs_f64();
-                for (i, j) in joints.iter().enumerate() {
-                    let m = &mut sh.motors[i];
-                    if !m.lost
-                        && m.last_reply
-                            .is_some_and(|t| now.duration_since(t) > reply_timeout)
-                    {
-                        m.lost = true;
-                        changed = true;
-                        sh.faults.push(Fault {
-                            source: labels[i].clone(),
-                            code: None,
-                            message: format!(
-                                "no reply for more than {} ms",
-                                reply_timeout.as_millis()
-                            ),
-                        });
+                let m = sh.motors[i].clone();
+                let faulted = !sh.faults.is_empty();
+                let cmd = if sh.damping || (faulted && m.position.is_some()) {
+                    // Damping only; on a fault hold where the joint is.
+                    MitCommand {
+                        position: m.position.unwrap_or(0.0),
+                        velocity: 0.0,
+                        kp: if sh.damping { 0.0 } else { j.kp },
+                        kd: j.kd,
+                        torque: 0.0,
                     }
-                    let m = sh.motors[i].clone();
-                    let faulted = !sh.faults.is_empty();
-                    let cmd = if sh.damping || (faulted && m.position.is_some()) {
-                        // Damping only; on a fault hold where the joint is.
-                        MitCommand {
-                            position: m.position.unwrap_or(0.0),
-                            velocity: 0.0,
-                            kp: if sh.damping { 0.0 } else { j.kp },
-                            kd: j.kd,
-                            torque: 0.0,
-                        }
-                    } else {
-                        // While holding, a slow integrator trims the static
-                        // offset that PD control leaves: MIT frames cannot
-                        // encode an exact zero velocity or torque (12-bit
-                        // codes straddle 0), and real joints add friction
-                        // and gravity. Bounded to ±BIAS_MAX.
-                        let want = j.to_motor(sh.setpoint[i]);
-                        let steady = (want - sh.last_target[i]).abs() < 1e-9;
-                        sh.last_target[i] = want;
-                        if holding
-                            && steady
-                            && let Some(p) = m.position
-                        {
-                            sh.bias[i] = (sh.bias[i] + BIAS_GAIN * (want - p) * dt)
-                                .clamp(-BIAS_MAX, BIAS_MAX);
-                        }
-                        MitCommand {
-                            position: want + sh.bias[i],
-                            velocity: j.sign * sh.velocity_ff[i],
-                            kp: j.kp,
-                            kd: j.kd,
-                            torque: 0.0,
-                        }
-                    };
-                    frames.push(CanFrame::eight(
-                        j.command_id,
-                        mit::pack_command(&cmd, &j.limits()),
-                    ));
-                }
-                if changed {
-                    sh.trajectory = None;
-                }
+                } else {
+                    // While holding, a slow integrator trims the static
+                    // offset that PD control leaves: MIT frames cannot
+                    // encode an exact zero velocity or torque (12-bit
+                    // codes straddle 0), and real joints add friction
+                    // and gravity. Bounded to ±BIAS_MAX.
+                    let want = j.to_motor(sh.setpoint[i]);
+                    let steady = (want - sh.last_target[i]).abs() < 1e-9;
+                    sh.last_target[i] = want;
+                    if holding
+                        && steady
+                        && let Some(p) = m.position
+                    {
+                        sh.bias[i] =
+                            (sh.bias[i] + BIAS_GAIN * (want - p) * dt).clamp(-BIAS_MAX, BIAS_MAX);
+                    }
+                    MitCommand {
+                        position: want + sh.bias[i],
+                        velocity: j.sign * sh.velocity_ff[i],
+                        kp: j.kp,
+                        kd: j.kd,
+                        torque: 0.0,
+                    }
+                };
+                frames.push(CanFrame::eight(
+                    j.command_id,
+                    mit::pack_command(&cmd, &j.limits()),
+                ));
             }
             if changed {
-                notify.notify_waiters();
+                sh.trajectory = None;
             }
-            for f in frames.drain(..) {
-                if let Err(e) = port.send(f).await {
-                    tracing::warn!(error = %e, "MIT command send failed");
-                }
+        }
+        if changed {
+            notify.notify_waiters();
+        }
+        for f in frames.drain(..) {
+            if let Err(e) = port.send(f).await {
+                tracing::warn!(error = %e, "MIT command send failed");
             }
         }
     }
@@ -628,6 +621,7 @@ impl RobotInterface for MitArm {
             Estop,
             Fault(Fault),
         }
+        let mut settled_since: Option<Instant> = None;
         let done = loop {
             let notified = s.notify.notified();
             tokio::pin!(notified);
@@ -643,13 +637,28 @@ impl RobotInterface for MitArm {
                 if let Some(f) = sh.faults.first() {
                     break Some(Done::Fault(f.clone()));
                 }
-                if Instant::now() >= end
-                    && let Ok(q) = self.measured(&sh)
-                    && q.iter()
-                        .zip(&goal)
-                        .all(|(q, g)| (q - g).abs() <= options.tolerance)
-                {
-                    break Some(Done::Reached);
+                // Arrived: past the trajectory's end, every joint within
+                // tolerance and at rest (|v| within two velocity codes of
+                // zero), and still so three control cycles later.
+                let now = Instant::now();
+                let at_rest = now >= end
+                    && self.measured(&sh).is_ok_and(|q| {
+                        q.iter()
+                            .zip(&goal)
+                            .all(|(q, g)| (q - g).abs() <= options.tolerance)
+                    })
+                    && self
+                        .joints
+                        .iter()
+                        .zip(&sh.motors)
+                        .all(|(j, m)| m.velocity.abs() <= 4.0 * j.limits().v_max / 4095.0);
+                match (at_rest, settled_since) {
+                    (false, _) => settled_since = None,
+                    (true, None) => settled_since = Some(now),
+                    (true, Some(t)) if now.duration_since(t) >= self.settings.timing.cycle * 3 => {
+                        break Some(Done::Reached);
+                    }
+                    (true, Some(_)) => {}
                 }
             }
             if tokio::time::timeout_at(deadline, notified).await.is_err() {

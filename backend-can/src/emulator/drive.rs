@@ -748,7 +748,7 @@ impl Cia402Drive {
             if !slot.enabled()
                 || slot.count == 0
                 || !(1..=240).contains(&t)
-                || self.sync_count % t != 0
+                || !self.sync_count.is_multiple_of(t)
             {
                 continue;
             }

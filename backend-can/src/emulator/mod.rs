@@ -133,7 +133,7 @@ fn spawn<D: Device>(port: Arc<dyn CanPort>, device: D, tick: Duration) -> Device
 
 /// Splits `dt` into steps of at most [`MAX_STEP`] and calls `f` with each.
 pub(crate) fn substeps(dt: f64, mut f: impl FnMut(f64)) {
-    if !(dt > 0.0) || !dt.is_finite() {
+    if !dt.is_finite() || dt <= 0.0 {
         return;
     }
     let max = MAX_STEP.as_secs_f64();
