@@ -332,7 +332,8 @@ fn set_torque(bus: &mut ServoBus, ids: &[u8], on: bool) -> Result<(), BusError> 
 
 /// Brings servos from any state to "torque on, holding where they are":
 /// operating mode (position; current-based position for a Dynamixel
-/// gripper, with its goal current), goal = present, torque on.
+/// gripper, with its goal current), goal = present, torque on. The goal is
+/// written before torque goes on, so no servo jumps.
 fn configure(
     bus: &mut ServoBus,
     ids: &[u8],
@@ -340,7 +341,6 @@ fn configure(
     gripper_current: i64,
 ) -> Result<(), BusError> {
     let p = bus.protocol();
-    set_torque(bus, ids, false)?;
     for &id in ids {
         match p {
             Protocol::Dynamixel => {
@@ -349,8 +349,11 @@ fn configure(
                 } else {
                     xseries::MODE_POSITION
                 };
-                // EEPROM: write only when it differs, to spare the flash.
+                // EEPROM: written only when it differs (to spare the flash),
+                // and only with torque off. Torque is not turned off
+                // otherwise: a servo already holding the arm keeps holding.
                 if bus.read_value(id, xseries::OPERATING_MODE)? != u32::from(want) {
+                    set_torque(bus, &[id], false)?;
                     bus.write_value(id, xseries::OPERATING_MODE, i64::from(want))?;
                 }
                 if Some(id) == gripper {
@@ -810,9 +813,8 @@ impl ServoArm {
         }
     }
 
-    fn joint_errors(&self, goals: &[i32], ticks: &[i32], target: &JointPositions) -> Vec<f64> {
+    fn joint_errors(&self, ticks: &[i32], target: &JointPositions) -> Vec<f64> {
         let cal = self.cal();
-        let _ = goals;
         cal.joints
             .iter()
             .zip(ticks)
@@ -916,7 +918,7 @@ impl ServoArm {
         }
     }
 
-    async fn connect_inner(&self, bus: BusHandle) -> Result<()> {
+    async fn connect_inner(&self) -> Result<()> {
         let ids = self.config.all_ids();
         let (protocol, expected) = (self.config.protocol, self.config.model_number);
         let i2 = ids.clone();
@@ -991,7 +993,6 @@ impl ServoArm {
         if let Some(f) = stuck.first() {
             return Err(self.fault_error(f));
         }
-        let _ = bus;
         Ok(())
     }
 }
@@ -1014,7 +1015,7 @@ impl RobotInterface for ServoArm {
             st.faults.clear();
             st.mode = Mode::Idle;
         }
-        match self.connect_inner(handle.clone()).await {
+        match self.connect_inner().await {
             Ok(()) => {
                 let mut st = self.st();
                 st.connected = true;
@@ -1109,8 +1110,6 @@ impl RobotInterface for ServoArm {
         self.set_mode(Mode::Moving);
         let started = Instant::now();
         let ids = self.config.ids.clone();
-        let cal = self.cal().clone();
-        let _ = &cal;
         let vmax: Vec<f64> = self
             .model
             .joints
@@ -1178,7 +1177,7 @@ impl RobotInterface for ServoArm {
                 let _ = self.halt().await;
                 return Err(self.fault_error(f));
             }
-            last_error = self.joint_errors(&goals, &ticks, target);
+            last_error = self.joint_errors(&ticks, target);
             let arrived = last_error
                 .iter()
                 .zip(goals.iter().zip(&ticks))
@@ -1368,7 +1367,6 @@ impl RobotInterface for ServoArm {
         let speed = g.max_speed / g.max_width * span; // ticks/s
         let p = self.config.protocol;
         let current = self.gripper_current_units(force);
-        self.generation.fetch_add(1, Ordering::SeqCst);
         let estop = Arc::clone(&self.estop);
         let (_, faults) = self
             .job(move |b| {

@@ -40,7 +40,7 @@ use serialport::{SerialPort, TTYPort};
 
 use crate::bus::Protocol;
 use crate::dynamixel::{self, xseries};
-use crate::feetech::{self, Endian, sts3215};
+use crate::feetech::{self, sts3215};
 use crate::transport::SerialTransport;
 
 /// One emulated servo: its id, model number and starting position.
@@ -842,7 +842,6 @@ fn serve(mut port: TTYPort, protocol: Protocol, state: &Mutex<State>, stop: &Ato
         }
         out.clear();
         for r in replies {
-            let start = out.len();
             match &r.fault {
                 Some(InjectedFault::DropReply) => continue,
                 Some(InjectedFault::GarbageBefore(g)) => out.extend_from_slice(g),
@@ -857,7 +856,6 @@ fn serve(mut port: TTYPort, protocol: Protocol, state: &Mutex<State>, stop: &Ato
                 Some(InjectedFault::ErrorBits(b)) => r.error | b,
                 _ => r.error,
             };
-            let packet_start = out.len();
             match protocol {
                 Protocol::Dynamixel => dynamixel::status(r.id, error, &r.data, &mut out),
                 Protocol::Feetech(_) => feetech::status(r.id, error, &r.data, &mut out),
@@ -866,7 +864,6 @@ fn serve(mut port: TTYPort, protocol: Protocol, state: &Mutex<State>, stop: &Ato
                 let last = out.len() - 1;
                 out[last] ^= 0x5A;
             }
-            let _ = (start, packet_start);
         }
         if !out.is_empty() {
             let _ = port.write_all(&out);
@@ -941,6 +938,13 @@ fn handle_dynamixel(st: &mut State, p: &dynamixel::Packet) -> Vec<Outgoing> {
                 Some(Ok(d)) => reply(st, p.id, p.instruction, 0, d),
                 _ => reply(st, p.id, p.instruction, 0x04, vec![]),
             });
+        }
+        ins::WRITE if p.id == dynamixel::BROADCAST_ID && p.params.len() >= 3 => {
+            // Every servo writes; none answers.
+            let (a, proto) = (u16at(0), st.protocol);
+            for s in &mut st.servos {
+                let _ = s.write(proto, a, &p.params[2..]);
+            }
         }
         ins::WRITE if exists(st, p.id) => {
             let fault = st.fault_for(p.id, p.instruction);
@@ -1080,7 +1084,6 @@ fn handle_feetech(st: &mut State, p: &feetech::Packet) -> Vec<Outgoing> {
         )),
         _ => {}
     }
-    let _ = Endian::Little;
     out
 }
 

@@ -203,8 +203,18 @@ mod tests {
         }
         assert_eq!(got, [1, 2, 3]);
         a.write_packet(&[9, 9]).expect("write");
-        // Give the bytes a bounded chance to arrive, then flush them away.
-        let _ = b.port.bytes_to_read();
+        for _ in 0..1000 {
+            if b.port.bytes_to_read().unwrap_or(0) >= 2 {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(1));
+        }
         b.flush_input().expect("flush");
+        assert_eq!(
+            b.read_timeout(&mut buf, Duration::from_millis(5))
+                .expect("read"),
+            0,
+            "flushed"
+        );
     }
 }
