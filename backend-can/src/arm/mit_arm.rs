@@ -69,7 +69,7 @@ impl Drop for Session {
 }
 
 /// The integral trim's gain, 1/s.
-const BIAS_GAIN: f64 = 4.0;
+const BIAS_GAIN: f64 = 8.0;
 /// The integral trim's bound, rad.
 const BIAS_MAX: f64 = 0.02;
 
@@ -638,24 +638,23 @@ impl RobotInterface for MitArm {
                     break Some(Done::Fault(f.clone()));
                 }
                 // Arrived: past the trajectory's end, every joint within
-                // tolerance and at rest (|v| within two velocity codes of
-                // zero), and still so three control cycles later.
+                // tolerance and at rest (|v| within 2.5 velocity codes of
+                // zero), and still so five control cycles later.
                 let now = Instant::now();
-                let at_rest = now >= end
-                    && self.measured(&sh).is_ok_and(|q| {
-                        q.iter()
-                            .zip(&goal)
-                            .all(|(q, g)| (q - g).abs() <= options.tolerance)
-                    })
-                    && self
-                        .joints
-                        .iter()
-                        .zip(&sh.motors)
-                        .all(|(j, m)| m.velocity.abs() <= 4.0 * j.limits().v_max / 4095.0);
+                let at_rest =
+                    now >= end
+                        && self.measured(&sh).is_ok_and(|q| {
+                            q.iter()
+                                .zip(&goal)
+                                .all(|(q, g)| (q - g).abs() <= options.tolerance)
+                        })
+                        && self.joints.iter().zip(&sh.motors).all(|(j, m)| {
+                            m.velocity.abs() <= 2.5 * 2.0 * j.limits().v_max / 4095.0
+                        });
                 match (at_rest, settled_since) {
                     (false, _) => settled_since = None,
                     (true, None) => settled_since = Some(now),
-                    (true, Some(t)) if now.duration_since(t) >= self.settings.timing.cycle * 3 => {
+                    (true, Some(t)) if now.duration_since(t) >= self.settings.timing.cycle * 5 => {
                         break Some(Done::Reached);
                     }
                     (true, Some(_)) => {}

@@ -674,8 +674,17 @@ pub async fn the_mit_arm_comes_up_moves_and_reports_faults(m: Medium) {
     let goal = JointPositions::new(vec![0.5, -0.4, 0.3, 0.2, -0.1, 0.6]).unwrap();
     let out = arm.move_joints(&goal, &opts).await.unwrap();
     assert!(out.reached, "{out:?}");
+    assert!(
+        out.final_error.iter().all(|e| e.abs() <= opts.tolerance),
+        "{out:?}"
+    );
+    // Afterwards the joints hold there (PD with the host's trim; a real
+    // joint may wander within a little more than the arrival tolerance).
     let st = arm.get_joint_state().await.unwrap();
-    assert!(st.positions.max_abs_diff(&goal) <= opts.tolerance, "{st:?}");
+    assert!(
+        st.positions.max_abs_diff(&goal) <= 2.0 * opts.tolerance,
+        "{st:?}"
+    );
     assert!(st.efforts.is_some());
     // Joint 2 runs with sign -1: its motor sits at +0.4 rad.
     assert!((arm.emulated_motors()[1].lock().position() - 0.4).abs() < 2e-3);
