@@ -258,3 +258,131 @@ async fn commands_before_connect_are_refused() {
     let e = arm.get_camera_image().await.unwrap_err();
     assert_eq!(e.kind(), ErrorKind::Unsupported);
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn stop_ends_a_motion_in_progress_and_the_arm_holds() {
+    let dir = temp_dir("stop");
+    let arm = omx(&dir, "");
+    arm.connect().await.unwrap();
+    let emu = arm.emulator().unwrap();
+    let far = JointPositions::new(vec![2.0, 0.0, 0.0, 0.0]).unwrap();
+    let slow = MotionOptions {
+        velocity_scale: 0.2,
+        ..fast()
+    };
+    let stopper = async {
+        while emu.servo(11).unwrap().velocity == 0.0 {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        arm.stop().await.unwrap();
+    };
+    let (out, ()) = tokio::join!(arm.move_joints(&far, &slow), stopper);
+    let out = out.unwrap();
+    assert!(!out.reached, "{out:?}");
+    assert!(wait_until(|| {
+        let s = emu.servo(11).unwrap();
+        s.velocity == 0.0 && s.goal == s.ticks
+    }));
+    let q = arm.get_joint_positions().await.unwrap();
+    assert!(q[0] < 1.9, "{q:?}");
+    assert_eq!(arm.status().await.unwrap().mode, Mode::Stopped);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn an_emergency_stop_during_a_motion_ends_it() {
+    let dir = temp_dir("estop-motion");
+    let arm = so101(&dir, "");
+    arm.connect().await.unwrap();
+    let emu = arm.emulator().unwrap();
+    let far = JointPositions::new(vec![1.5, 0.0, 0.0, 0.0, 0.0]).unwrap();
+    let slow = MotionOptions {
+        velocity_scale: 0.2,
+        ..fast()
+    };
+    let stopper = async {
+        while emu.servo(1).unwrap().velocity == 0.0 {
+            tokio::time::sleep(Duration::from_millis(1)).await;
+        }
+        arm.emergency_stop().await.unwrap();
+    };
+    let (out, ()) = tokio::join!(arm.move_joints(&far, &slow), stopper);
+    assert_eq!(out.unwrap_err().kind(), ErrorKind::EmergencyStopped);
+    assert!(wait_until(|| emu.servo(1).unwrap().velocity == 0.0));
+    assert!(emu.servo(1).unwrap().torque);
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn a_blocked_joint_times_out_naming_it_and_the_arm_holds() {
+    let dir = temp_dir("blocked");
+    let arm = so101(&dir, "");
+    arm.connect().await.unwrap();
+    let emu = arm.emulator().unwrap();
+    // Something in the way of elbow_flex (zero at tick 2148) at tick 2300.
+    emu.place_object(3, Some(2300));
+    let t = JointPositions::new(vec![0.2, 0.0, 0.5, 0.0, 0.0]).unwrap();
+    let opts = MotionOptions {
+        timeout: Duration::from_millis(600),
+        ..MotionOptions::full_speed()
+    };
+    let err = arm.move_joints(&t, &opts).await.unwrap_err();
+    assert_eq!(err.kind(), ErrorKind::Timeout, "{err}");
+    assert!(
+        err.to_string().contains("elbow_flex") && !err.to_string().contains("shoulder_pan"),
+        "{err}"
+    );
+    // Held where it stopped (a sync write has no reply: wait for the bytes).
+    assert!(wait_until(|| {
+        let s = emu.servo(3).unwrap();
+        s.goal == s.ticks && s.ticks == 2300
+    }));
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn disconnect_can_leave_torque_on_and_the_arm_reconnects() {
+    let dir = temp_dir("torque-kept");
+    let arm = omx(&dir, "torque_off_on_disconnect = false");
+    arm.connect().await.unwrap();
+    let t = JointPositions::new(vec![0.3, 0.0, 0.0, 0.0]).unwrap();
+    assert!(arm.move_joints(&t, &fast()).await.unwrap().reached);
+    arm.disconnect().await.unwrap();
+    let emu = arm.emulator().unwrap();
+    assert!(emu.servos().iter().all(|s| s.torque), "torque kept");
+    assert_eq!(
+        arm.get_joint_state().await.unwrap_err().kind(),
+        ErrorKind::NotConnected
+    );
+    arm.connect().await.unwrap();
+    let q = arm.get_joint_positions().await.unwrap();
+    assert!((q[0] - 0.3).abs() < 1e-3, "{q:?}");
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn the_safety_stack_wraps_the_arm_and_its_watchdog_stops_a_silent_stream() {
+    use robot_interface::safety::SafetyBuilder;
+    let dir = temp_dir("watchdog");
+    let arm = SafetyBuilder::new(so101(&dir, ""))
+        .watchdog_period(Duration::from_millis(50))
+        .build();
+    arm.connect().await.unwrap();
+    let mut q = vec![0.0; 5];
+    for k in 0..5 {
+        q[0] = 0.002 * f64::from(k);
+        arm.servo_joints(&JointPositions::new(q.clone()).unwrap())
+            .await
+            .unwrap();
+    }
+    let mut tripped = false;
+    for _ in 0..200 {
+        tokio::time::sleep(Duration::from_millis(5)).await;
+        let st = arm.status().await.unwrap();
+        if st.faults.iter().any(|f| f.source == "watchdog") {
+            tripped = true;
+            break;
+        }
+    }
+    assert!(tripped, "the watchdog tripped within a bounded wait");
+    // Out of limits through the stack: refused before the backend.
+    let bad = JointPositions::new(vec![0.0, 0.0, 9.0, 0.0, 0.0]).unwrap();
+    let e = arm.move_joints(&bad, &fast()).await.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::LimitViolation);
+}

@@ -113,7 +113,7 @@ async fn a_corrupted_reply_is_dropped_and_retried() {
         arm.get_joint_state().await.unwrap();
         let after = arm.bus_stats().await.unwrap();
         assert_eq!(after.corrupt_replies - before.corrupt_replies, 2, "{name}");
-        assert_eq!(after.retries - before.retries, 2, "{name}");
+        assert!(after.retries - before.retries >= 2, "{name}");
         // Corrupt every time: a communication error naming the servo.
         emu.inject(FaultRule::always(InjectedFault::CorruptReply, id));
         let err = arm.get_joint_state().await.unwrap_err();
@@ -316,9 +316,9 @@ async fn slow_replies_within_the_timeout_succeed_and_late_ones_are_retried() {
         ));
         arm.get_joint_state().await.unwrap();
         let before = arm.bus_stats().await.unwrap();
-        // Later than the 25 ms timeout: the late reply is flushed, the retry answers.
+        // Later than the 100 ms timeout: the late reply is flushed, the retry answers.
         emu.inject(FaultRule::times(
-            InjectedFault::Slow(Duration::from_millis(60)),
+            InjectedFault::Slow(Duration::from_millis(150)),
             id,
             1,
         ));

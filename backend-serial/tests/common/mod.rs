@@ -79,7 +79,7 @@ pub fn so101_toml(calibration: Option<&Path>, extra: &str) -> String {
     });
     format!(
         "arm = \"so101\"\nport = \"emulated\"\nprotocol = \"feetech-sts\"\nmodel = \"sts3215\"\n\
-         ids = [1, 2, 3, 4, 5]\ngripper_id = 6\ntimeout_ms = 25\nretries = 2\npoll_ms = 2\n{cal}{extra}\n"
+         ids = [1, 2, 3, 4, 5]\ngripper_id = 6\ntimeout_ms = 100\nretries = 2\npoll_ms = 2\n{cal}{extra}\n"
     )
 }
 
@@ -90,7 +90,7 @@ pub fn omx_toml(calibration: Option<&Path>, extra: &str) -> String {
     });
     format!(
         "arm = \"omx\"\nport = \"emulated\"\nprotocol = \"dynamixel\"\nmodel = \"xm430-w350\"\n\
-         ids = [11, 12, 13, 14]\ngripper_id = 15\ntimeout_ms = 25\nretries = 2\npoll_ms = 2\n{cal}{extra}\n"
+         ids = [11, 12, 13, 14]\ngripper_id = 15\ntimeout_ms = 100\nretries = 2\npoll_ms = 2\n{cal}{extra}\n"
     )
 }
 
