@@ -39,7 +39,7 @@ echo "vcan-runner: booting $(basename "$KERNEL") in QEMU for $name" >&2
 timeout --kill-after=10 "${VCAN_TIMEOUT:-900}" qemu-system-x86_64 \
     -accel tcg -cpu max -smp 2 -m 1024 \
     -kernel "$KERNEL" -initrd "$INITRD" \
-    -append "console=ttyS0 panic=-1 loglevel=3 armkit.run=$script" \
+    -append "console=ttyS0 panic=-1 loglevel=3 edd=off armkit.run=$script" \
     -virtfs local,path=/,mount_tag=host,security_model=none,readonly=on,multidevs=remap \
     -nographic -no-reboot -nic none \
     < /dev/null 2>&1 | tr -d '\r' | tee "$log" | grep -v -e '^VCAN-EXIT=' -e '^vcan-guest: ' -e '^\[ *[0-9.]*\]'

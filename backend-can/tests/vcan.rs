@@ -18,6 +18,8 @@
 
 mod common;
 
+use std::io::Write;
+
 use common::Medium;
 
 const IFACE: &str = "vcan0";
@@ -31,7 +33,10 @@ fn vcan_available(test: &str) -> bool {
         Ok(_) => true,
         Err(e) if required => panic!("{test}: ARMKIT_VCAN_REQUIRED=1 but {e}"),
         Err(e) => {
-            eprintln!(
+            // Straight to the process's stderr, past libtest's capture, so
+            // the skip shows in every run and the runner can see it.
+            let _ = writeln!(
+                std::io::stderr(),
                 "VCAN-SKIPPED {test}: {e}; run through scripts/vcan-runner.sh (see scripts/test.sh)"
             );
             false

@@ -8,6 +8,9 @@ use socketcan::{EmbeddedFrame, Id, SocketOptions, StandardId};
 use super::{CanPort, IdFilter, TransportError};
 use crate::frame::CanFrame;
 
+/// How long a send may wait for room in the transmit queue.
+pub const SEND_TIMEOUT: Duration = Duration::from_millis(200);
+
 /// SocketCAN's flag bits that mark extended and remote frames; filters
 /// include them in the mask so that only standard data frames pass.
 const EFF_RTR_FLAGS: u32 = 0x8000_0000 | 0x4000_0000;
@@ -74,7 +77,16 @@ impl CanPort for SocketCanPort {
         let id = StandardId::new(frame.id()).ok_or_else(|| self.io("id above 0x7FF"))?;
         let f = socketcan::CanFrame::new(id, frame.data())
             .ok_or_else(|| self.io("frame longer than 8 bytes"))?;
-        self.socket.write_frame(f).await.map_err(|e| self.io(e))
+        // A bus where no other node acknowledges (unplugged, unterminated,
+        // bus-off) fills the kernel's transmit queue and a write would wait
+        // forever: bound it.
+        match tokio::time::timeout(SEND_TIMEOUT, self.socket.write_frame(f)).await {
+            Ok(r) => r.map_err(|e| self.io(e)),
+            Err(_) => Err(self.io(format!(
+                "transmit queue still full after {} ms: is the bus connected and terminated, and does another node acknowledge frames?",
+                SEND_TIMEOUT.as_millis()
+            ))),
+        }
     }
 
     async fn recv(&self, timeout: Duration) -> Result<CanFrame, TransportError> {

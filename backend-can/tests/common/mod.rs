@@ -215,6 +215,14 @@ pub async fn bring_up_enables_every_drive(m: Medium) {
             "torque off after disconnect"
         );
     }
+    // And up again.
+    arm.connect().await.unwrap();
+    assert!(
+        arm.move_joints(&target(), &MotionOptions::full_speed())
+            .await
+            .unwrap()
+            .reached
+    );
 }
 
 pub async fn move_joints_reaches_the_target_within_the_limits(m: Medium) {
