@@ -50,6 +50,10 @@ use crate::{arms, emulator};
 /// as holding something.
 const HOLD_TICKS: i32 = 15;
 
+/// The speed (ticks/s) below which a servo counts as at rest: about
+/// 0.03 rad/s, under one Dynamixel velocity unit (15.6 ticks/s).
+const REST_TICKS_PER_S: f64 = 15.0;
+
 /// One latched hardware fault, before it becomes a [`Fault`].
 #[derive(Debug, Clone)]
 struct HwFault {
@@ -1164,8 +1168,8 @@ impl RobotInterface for ServoArm {
                 });
             }
             let i2 = ids.clone();
-            let polled = self.job(move |b| read_positions(b, &i2)).await;
-            let (ticks, faults) = match polled {
+            let polled = self.job(move |b| read_states(b, &i2)).await;
+            let (states, faults) = match polled {
                 Ok(v) => v,
                 Err(e) => {
                     let _ = self.halt().await;
@@ -1177,11 +1181,17 @@ impl RobotInterface for ServoArm {
                 let _ = self.halt().await;
                 return Err(self.fault_error(f));
             }
+            let ticks: Vec<i32> = states.iter().map(|s| s.ticks).collect();
             last_error = self.joint_errors(&ticks, target);
+            // Arrived: every joint within tolerance (or on its goal tick, the
+            // best a servo can do when the tolerance is below one tick) and
+            // at rest, not passing through on an overshoot.
             let arrived = last_error
                 .iter()
-                .zip(goals.iter().zip(&ticks))
-                .all(|(e, (g, t))| e.abs() <= tolerance || g == t);
+                .zip(goals.iter().zip(&states))
+                .all(|(e, (g, s))| {
+                    (e.abs() <= tolerance || *g == s.ticks) && s.velocity.abs() <= REST_TICKS_PER_S
+                });
             if arrived {
                 self.set_mode(Mode::Idle);
                 return Ok(MotionOutcome {

@@ -16,7 +16,7 @@ fn bus(emu: &Emulator, protocol: Protocol) -> ServoBus {
         Box::new(t),
         protocol,
         BusConfig {
-            timeout: Duration::from_millis(100),
+            timeout: Duration::from_millis(200),
             retries: 2,
         },
     )

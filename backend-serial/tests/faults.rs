@@ -50,7 +50,7 @@ async fn a_dropped_reply_is_retried_a_bounded_number_of_times_then_times_out_nam
         emu.inject(FaultRule::times(InjectedFault::DropReply, id, 1));
         arm.get_joint_state().await.unwrap();
         assert!(arm.bus_stats().await.unwrap().retries >= 1, "{name}");
-        // Persistent: 1 + 2 retries, then a Timeout.
+        // Persistent: 1 + 4 retries (the test config), then a Timeout.
         let dropped = emu.stats().dropped;
         emu.inject(FaultRule::always(InjectedFault::DropReply, id));
         let err = arm.get_joint_state().await.unwrap_err();
@@ -60,11 +60,11 @@ async fn a_dropped_reply_is_retried_a_bounded_number_of_times_then_times_out_nam
             msg.contains(label) && msg.contains("sync read present"),
             "{name}: {msg}"
         );
-        assert!(msg.contains("3 attempts"), "{name}: {msg}");
+        assert!(msg.contains("5 attempts"), "{name}: {msg}");
         assert_eq!(
             emu.stats().dropped - dropped,
-            3,
-            "{name}: exactly three attempts"
+            5,
+            "{name}: exactly five attempts"
         );
         if let robot_interface::RobotError::Timeout { pending, .. } = &err {
             assert_eq!(pending, &vec![label.to_owned()]);
@@ -316,9 +316,9 @@ async fn slow_replies_within_the_timeout_succeed_and_late_ones_are_retried() {
         ));
         arm.get_joint_state().await.unwrap();
         let before = arm.bus_stats().await.unwrap();
-        // Later than the 100 ms timeout: the late reply is flushed, the retry answers.
+        // Later than the 200 ms timeout: the late reply is flushed, the retry answers.
         emu.inject(FaultRule::times(
-            InjectedFault::Slow(Duration::from_millis(150)),
+            InjectedFault::Slow(Duration::from_millis(300)),
             id,
             1,
         ));

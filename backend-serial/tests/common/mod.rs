@@ -71,15 +71,17 @@ pub fn omx_calibration() -> Calibration {
     }
 }
 
-/// Settings for an emulated SO-101 with fast test timeouts; `extra` is
-/// appended to the `[serial]` table.
+/// Settings for an emulated SO-101; `extra` is appended to the `[serial]`
+/// table. The bus timeouts are roomy (5 attempts of 200 ms) because a
+/// loaded 2-core machine can stall a thread for hundreds of milliseconds;
+/// they only cost time where a test makes a servo stay silent.
 pub fn so101_toml(calibration: Option<&Path>, extra: &str) -> String {
     let cal = calibration.map_or(String::new(), |p| {
         format!("calibration = {:?}\n", p.display().to_string())
     });
     format!(
         "arm = \"so101\"\nport = \"emulated\"\nprotocol = \"feetech-sts\"\nmodel = \"sts3215\"\n\
-         ids = [1, 2, 3, 4, 5]\ngripper_id = 6\ntimeout_ms = 100\nretries = 2\npoll_ms = 2\n{cal}{extra}\n"
+         ids = [1, 2, 3, 4, 5]\ngripper_id = 6\ntimeout_ms = 200\nretries = 4\npoll_ms = 2\n{cal}{extra}\n"
     )
 }
 
@@ -90,7 +92,7 @@ pub fn omx_toml(calibration: Option<&Path>, extra: &str) -> String {
     });
     format!(
         "arm = \"omx\"\nport = \"emulated\"\nprotocol = \"dynamixel\"\nmodel = \"xm430-w350\"\n\
-         ids = [11, 12, 13, 14]\ngripper_id = 15\ntimeout_ms = 100\nretries = 2\npoll_ms = 2\n{cal}{extra}\n"
+         ids = [11, 12, 13, 14]\ngripper_id = 15\ntimeout_ms = 200\nretries = 4\npoll_ms = 2\n{cal}{extra}\n"
     )
 }
 
