@@ -41,6 +41,20 @@ impl SocketCanPort {
                 detail: e.to_string(),
             }
         })?;
+        // A larger receive buffer rides out scheduling hiccups of the
+        // receiving task without the kernel dropping frames (a dropped SDO
+        // reply is a timeout). SO_RCVBUFFORCE needs CAP_NET_ADMIN; else the
+        // kernel caps SO_RCVBUF at net.core.rmem_max. Best effort.
+        const SOL_SOCKET: i32 = 1;
+        const SO_RCVBUF: i32 = 8;
+        const SO_RCVBUFFORCE: i32 = 33;
+        const RCVBUF_BYTES: i32 = 4 << 20;
+        if socket
+            .set_socket_option_int(SOL_SOCKET, SO_RCVBUFFORCE, RCVBUF_BYTES)
+            .is_err()
+        {
+            let _ = socket.set_socket_option_int(SOL_SOCKET, SO_RCVBUF, RCVBUF_BYTES);
+        }
         Ok(Self {
             name: interface.to_owned(),
             socket,

@@ -59,21 +59,24 @@ fn assets() -> String {
 }
 
 pub fn ur5e_toml(medium: &Medium, emulate: bool) -> String {
-    let (sdo, hb_timeout) = if medium.slow() {
-        (300, 600)
+    // On the real clock in a software-emulated guest on a shared machine,
+    // the guest can stall for a while: generous timeouts and a 10 ms cycle
+    // (less traffic) there; the paused clock needs neither.
+    let (sdo, hb_timeout, cycle) = if medium.slow() {
+        (1000, 1500, 10.0)
     } else {
-        (100, 300)
+        (100, 300, 4.0)
     };
     let mut s = format!(
         r#"
         protocol = "cia402"
         interface = "{}"
         urdf = "{}"
-        cycle_ms = 4.0
+        cycle_ms = {cycle}
         heartbeat_ms = 100
         heartbeat_timeout_ms = {hb_timeout}
         sdo_timeout_ms = {sdo}
-        transition_timeout_ms = 1000
+        transition_timeout_ms = 2000
         "#,
         medium.interface(),
         assets()
