@@ -21,6 +21,16 @@
 //!   re-enables torque on Feetech ones.
 //! - `emergency_stop` holds every servo at its present position with torque
 //!   on (a servo arm without brakes would fall if torque went off) and latches.
+//! - An arm without a calibration file refuses motion with a `Configuration`
+//!   error until it is calibrated ([`ServoArm::calibrate`]) or the config says
+//!   `allow_uncalibrated = true` ([`ServoArm::set_allow_uncalibrated`]).
+//! - The gripper: on Dynamixel the force is bounded by the goal current in
+//!   current-based position mode (`force / max_force * gripper_current_ma`);
+//!   `holding` means the jaws stalled more than 15 ticks short of the goal
+//!   while pushing with at least half that current. On Feetech the STS3215
+//!   table used here has no current-based mode, so the force is not bounded
+//!   by the driver; `holding` comes from the stall position and the present
+//!   load (at least 30 %).
 //!
 //! All serial I/O runs on the bus thread of a [`BusHandle`]; every method
 //! here only awaits it.

@@ -17,7 +17,11 @@
 //! | a hardware condition (Dynamixel alert bit, Feetech overload/overheat/over-current/voltage bits) | the data is returned and the servo is listed by [`ServoBus::take_hardware_alerts`], for the arm to decode and latch |
 //!
 //! For a sync read, only the servos whose replies are missing are asked
-//! again.
+//! again. Input is flushed before every attempt, so a reply that comes after
+//! its attempt's deadline is thrown away; one that arrives during the next
+//! attempt is taken if it has the expected id and length (status packets do
+//! not say which instruction they answer, on either protocol), which for a
+//! retried read is the same data a little older.
 
 use std::collections::BTreeMap;
 use std::fmt;

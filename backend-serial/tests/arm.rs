@@ -94,6 +94,7 @@ async fn a_servo_stream_is_one_sync_write_and_one_sync_read_per_set_point() {
     arm.connect().await.unwrap();
     let emu = arm.emulator().unwrap();
     let before = emu.stats().instructions;
+    let retries_before = arm.bus_stats().await.unwrap().retries;
     let mut q = vec![0.0; 4];
     for k in 1..=20 {
         q[0] = 0.004 * k as f64;
@@ -104,7 +105,9 @@ async fn a_servo_stream_is_one_sync_write_and_one_sync_read_per_set_point() {
     assert_eq!(arm.status().await.unwrap().mode, Mode::Servoing);
     // 20 cycles of (sync write + sync read), one profile write at the start,
     // and the status read just now.
-    let n = emu.stats().instructions - before;
+    // (A retry on a loaded machine re-sends a sync read: not counted.)
+    let retried = arm.bus_stats().await.unwrap().retries - retries_before;
+    let n = emu.stats().instructions - before - retried;
     assert_eq!(n, 20 * 2 + 1 + 1, "{n}");
     assert!(wait_until(
         || emu.servo(11).unwrap().goal == emu.servo(11).unwrap().ticks
