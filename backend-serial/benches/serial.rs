@@ -103,6 +103,19 @@ async fn cycle_bench() -> Result<(f64, f64), String> {
         best_overhead = best_overhead.min(overhead);
     }
     handle.shutdown().await;
+    // The figures are real only if every instruction crossed the pty and
+    // every servo answered each sync read.
+    let cycles = (100 + WINDOWS * (CYCLES + 1)) as u64;
+    let stats = emu.stats();
+    if stats.instructions != 2 * cycles || stats.replies != ids.len() as u64 * cycles {
+        return Err(format!(
+            "the emulator saw {} instructions and sent {} replies; expected {} and {}",
+            stats.instructions,
+            stats.replies,
+            2 * cycles,
+            ids.len() as u64 * cycles
+        ));
+    }
     Ok((best_cycle, best_overhead))
 }
 
