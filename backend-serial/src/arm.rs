@@ -26,11 +26,10 @@
 //!   `allow_uncalibrated = true` ([`ServoArm::set_allow_uncalibrated`]).
 //! - The gripper: on Dynamixel the force is bounded by the goal current in
 //!   current-based position mode (`force / max_force * gripper_current_ma`);
-//!   `holding` means the jaws stalled more than 15 ticks short of the goal
-//!   while pushing with at least half that current. On Feetech the STS3215
-//!   table used here has no current-based mode, so the force is not bounded
-//!   by the driver; `holding` comes from the stall position and the present
-//!   load (at least 30 %).
+//!   on Feetech by the torque limit register (`force / max_force` of the
+//!   servo's maximum torque). `holding` means the jaws stalled more than 15
+//!   ticks short of the goal while pushing with at least half that bound
+//!   (present current, or present load).
 //!
 //! All serial I/O runs on the bus thread of a [`BusHandle`]; every method
 //! here only awaits it.
@@ -1387,6 +1386,10 @@ impl RobotInterface for ServoArm {
         let speed = g.max_speed / g.max_width * span; // ticks/s
         let p = self.config.protocol;
         let current = self.gripper_current_units(force);
+        // Feetech: the force bound as a torque limit, 0.1 % of the maximum.
+        let torque_limit = ((force / g.max_force).clamp(0.0, 1.0) * 1000.0)
+            .round()
+            .max(1.0) as i64;
         let estop = Arc::clone(&self.estop);
         let (_, faults) = self
             .job(move |b| {
@@ -1400,6 +1403,7 @@ impl RobotInterface for ServoArm {
                         b.write_value(id, xseries::GOAL_POSITION, i64::from(goal))
                     }
                     Protocol::Feetech(_) => {
+                        b.write_value(id, sts3215::TORQUE_LIMIT, torque_limit)?;
                         write_motion(b, &[id], &[goal], &[(speed, speed * 10.0)])
                     }
                 }
@@ -1437,7 +1441,7 @@ impl RobotInterface for ServoArm {
             if arrived || still >= 3 {
                 let pushing = match p {
                     Protocol::Dynamixel => f64::from(s.effort.abs()) >= 0.5 * current as f64,
-                    Protocol::Feetech(_) => s.effort.abs() >= 300,
+                    Protocol::Feetech(_) => f64::from(s.effort.abs()) >= 0.5 * torque_limit as f64,
                 };
                 let short = (goal - s.ticks).abs() > HOLD_TICKS;
                 return Ok(GripperState {

@@ -271,6 +271,7 @@ impl Servo {
                     2,
                     i64::from(spec.start_ticks),
                 );
+                s.put(protocol, sts3215::TORQUE_LIMIT.address, 2, 1000);
                 s.mem[62] = 120; // present voltage, 0.1 V
                 s.mem[63] = 30; // present temperature, °C
             }
@@ -453,8 +454,10 @@ impl Servo {
                 self.mem[122] = u8::from(self.vel != 0.0); // moving
             }
             Protocol::Feetech(_) => {
+                // Pushing on an object: the load the torque limit allows.
+                let limit = (self.get(protocol, sts3215::TORQUE_LIMIT.address, 2) as i32).min(1000);
                 let load = if push != 0.0 {
-                    1000
+                    limit
                 } else {
                     (self.vel.abs() / 3000.0 * 100.0) as i32
                 };

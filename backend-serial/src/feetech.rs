@@ -389,6 +389,10 @@ pub mod sts3215 {
     /// Acceleration, goal position, time and speed, written together.
     pub const MOTION: Register =
         Register::new("acceleration, goal position, time and speed", 41, 7);
+    /// Torque limit, 0.1 % of the maximum torque (0..=1000), in RAM. From
+    /// the Feetech memory table (LeRobot uses it too); not in the shared
+    /// protocol notes. armkit bounds the gripper's force with it.
+    pub const TORQUE_LIMIT: Register = Register::new("torque limit", 48, 2);
     /// EEPROM lock: 0 = unlocked.
     pub const LOCK: Register = Register::new("lock", 55, 1);
     /// Present position, ticks.

@@ -156,19 +156,23 @@ async fn the_dynamixel_gripper_holds_an_object_with_bounded_current() {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn the_feetech_gripper_reports_holding_from_position_and_load() {
+async fn the_feetech_gripper_holds_with_a_bounded_torque_and_reports_it_from_position_and_load() {
     let dir = temp_dir("so101-grip");
     let arm = so101(&dir, "");
     arm.connect().await.unwrap();
     let emu = arm.emulator().unwrap();
     arm.control_gripper(GripperCommand::Open).await.unwrap();
     emu.place_object(6, Some(2500));
+    emu.reset_peak_current();
     let held = arm
         .control_gripper(GripperCommand::Close { force: 10.0 })
         .await
         .unwrap();
     assert!(held.holding, "{held:?}");
     assert!((held.width - 0.035).abs() < 1e-3, "{held:?}");
+    // 10 N of the gripper's 20 N: a torque limit of 50 %, and the load stays under it.
+    let s = emu.servo(6).unwrap();
+    assert!(s.peak_current <= 500 && s.current.abs() == 500, "{s:?}");
     emu.place_object(6, None);
     let open = arm.control_gripper(GripperCommand::Open).await.unwrap();
     assert!(!open.holding);
