@@ -825,10 +825,6 @@ impl ServoBus {
 
 type Job = Box<dyn FnOnce(&mut ServoBus) + Send>;
 
-/// How long an async caller waits for one job on the bus thread. Every bus
-/// transaction is bounded by its own timeouts; this bounds the queue too.
-pub const JOB_TIMEOUT: Duration = Duration::from_secs(10);
-
 /// A [`ServoBus`] on its own I/O thread, driven from async code.
 ///
 /// Jobs (closures over `&mut ServoBus`) run one at a time in the order they
@@ -836,6 +832,13 @@ pub const JOB_TIMEOUT: Duration = Duration::from_secs(10);
 /// the runtime. Cloning the handle shares the thread. The thread ends, and
 /// the port closes, on [`shutdown`](BusHandle::shutdown) or when every
 /// handle is dropped.
+///
+/// Waiting on a job needs no timer of its own: a job is a finite sequence of
+/// bus transactions, each bounded by [`BusConfig::timeout`] and
+/// [`BusConfig::retries`], and the port's reads and writes all have
+/// deadlines. Not using tokio timers here also keeps the handle correct
+/// under tokio's paused test clock, whose auto-advance would otherwise fire
+/// a timeout while the thread is still working.
 #[derive(Debug, Clone)]
 pub struct BusHandle {
     tx: mpsc::Sender<Job>,
@@ -881,9 +884,8 @@ impl BusHandle {
     /// Runs `job` on the bus thread and returns its result.
     ///
     /// # Errors
-    /// [`BusError::Closed`] if the thread has stopped;
-    /// [`BusError::Timeout`] if the job does not finish within
-    /// [`JOB_TIMEOUT`].
+    /// [`BusError::Closed`] if the thread has stopped (or stops before the
+    /// job runs).
     pub async fn run<R, F>(&self, job: F) -> Result<R, BusError>
     where
         R: Send + 'static,
@@ -897,29 +899,20 @@ impl BusHandle {
             .map_err(|_| BusError::Closed {
                 port: self.port.clone(),
             })?;
-        match tokio::time::timeout(JOB_TIMEOUT, rx).await {
-            Ok(Ok(r)) => Ok(r),
-            Ok(Err(_)) => Err(BusError::Closed {
-                port: self.port.clone(),
-            }),
-            Err(_) => Err(BusError::Timeout {
-                servos: vec![format!("the bus thread of `{}`", self.port)],
-                instruction: "bus job".into(),
-                attempts: 1,
-                waited: JOB_TIMEOUT,
-            }),
-        }
+        rx.await.map_err(|_| BusError::Closed {
+            port: self.port.clone(),
+        })
     }
 
     /// Stops the thread after the jobs already queued, and returns once the
-    /// port is closed (or after [`JOB_TIMEOUT`]).
+    /// port is closed.
     pub async fn shutdown(&self) {
         let (tx, rx) = tokio::sync::oneshot::channel();
         let sent = self.tx.send(Box::new(move |bus: &mut ServoBus| {
             bus.quit = Some(tx);
         }));
         if sent.is_ok() {
-            let _ = tokio::time::timeout(JOB_TIMEOUT, rx).await;
+            let _ = rx.await;
         }
     }
 }

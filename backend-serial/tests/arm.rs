@@ -393,3 +393,15 @@ async fn the_safety_stack_wraps_the_arm_and_its_watchdog_stops_a_silent_stream()
     let e = arm.move_joints(&bad, &fast()).await.unwrap_err();
     assert_eq!(e.kind(), ErrorKind::LimitViolation);
 }
+
+#[tokio::test(start_paused = true)]
+async fn the_arm_works_under_tokios_paused_test_clock() {
+    // Bus waits use no tokio timer, so auto-advance cannot time them out.
+    let dir = temp_dir("paused");
+    let arm = so101(&dir, "");
+    arm.connect().await.unwrap();
+    let t = JointPositions::new(vec![0.2, 0.1, 0.0, 0.0, 0.0]).unwrap();
+    assert!(arm.move_joints(&t, &fast()).await.unwrap().reached);
+    arm.servo_joints(&t).await.unwrap();
+    arm.disconnect().await.unwrap();
+}
