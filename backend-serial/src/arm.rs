@@ -1036,7 +1036,7 @@ impl RobotInterface for ServoArm {
                 st.mode = Mode::Idle;
                 st.streaming = false;
                 drop(st);
-                self.estop.store(false, Ordering::SeqCst);
+                // An e-stop latched earlier stays latched: only reset() clears it.
                 tracing::info!(arm = %self.model.name, port = %self.port_label(), "connected");
                 Ok(())
             }

@@ -248,6 +248,11 @@ async fn emergency_stop_holds_and_latches_until_reset() {
         arm.emulator().unwrap().servos().iter().all(|s| s.torque),
         "holds with torque on"
     );
+    // Reconnecting does not clear the latch; reset() does.
+    arm.disconnect().await.unwrap();
+    arm.connect().await.unwrap();
+    let e = arm.move_joints(&t, &fast()).await.unwrap_err();
+    assert_eq!(e.kind(), ErrorKind::EmergencyStopped);
     arm.reset().await.unwrap();
     assert!(arm.move_joints(&t, &fast()).await.unwrap().reached);
 }
