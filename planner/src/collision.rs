@@ -19,22 +19,39 @@
 //! prismatic joints at their upper limit (the gripper open, its widest
 //! extent), revolute joints at 0.
 //!
-//! Each pair goes through cheap conservative tests before the exact
-//! `parry3d` intersection test: bounding spheres, then a capsule containing
-//! each shape (segment–segment distance for arm pairs, a segment against the
-//! obstacle box grown by the capsule radius for boxes). Only pairs that pass
-//! both are tested exactly, so the answer is the exact shapes'.
+//! # How a check stays exact and fast
+//!
+//! The answer is always the exact `parry3d` intersection test's, on the
+//! same `f32` poses as a plain check would use. Before that test, each pair
+//! goes through conservative *separation proofs*, computed in `f64` from
+//! matrix forward kinematics: bounding spheres, then separating axes (the
+//! box face normals, cylinder axes, the line between the closest points of
+//! two cylinder axes, the line between the centres, and cross products of
+//! the shapes' axes). A pair is skipped only if one of these proves a gap
+//! wider than [`SEPARATION_MARGIN`], far more than the rounding of the
+//! poses to `f32` and `parry3d`'s own tolerance can close; every other pair
+//! gets the exact test. So the proofs only decide how often the exact test
+//! runs, never what it answers.
 
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
 
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
+use nalgebra::{Isometry3, Matrix3, Point3, Translation3, UnitQuaternion, Vector3};
 use parry3d::math::{Pose, Vector};
 use parry3d::query::intersection_test;
 use parry3d::shape::{Ball, Capsule, Cuboid, Cylinder, Shape, SharedShape};
 
-use crate::chain::{Chain, urdf_pose};
+use crate::chain::{Chain, ChainJointKind, urdf_pose};
 use crate::error::{PlanError, Result};
+
+/// The gap (m) a separation proof must show before a pair skips the exact
+/// test.
+///
+/// The exact test runs on `f32` poses (rounding moves a shape by well under
+/// 1e-6 m within the arm's reach) and `parry3d`'s GJK has an absolute
+/// tolerance of about 1.2e-6 m; 0.1 mm is two orders of magnitude above
+/// both, and costs nothing measurable: pairs that close go to the exact test.
+pub const SEPARATION_MARGIN: f64 = 0.01;
 
 fn to_pose(iso: &Isometry3<f64>) -> Pose {
     let t = iso.translation.vector;
@@ -43,6 +60,217 @@ fn to_pose(iso: &Isometry3<f64>) -> Pose {
         Vector::new(t.x as f32, t.y as f32, t.z as f32),
         parry3d::math::Rotation::from_xyzw(q.x as f32, q.y as f32, q.z as f32, q.w as f32),
     )
+}
+
+/// What a separation proof knows about a shape's geometry, in its own frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Kind {
+    /// A box of these half extents along its frame's axes.
+    Cuboid([f64; 3]),
+    /// A cylinder along its frame's y axis (`parry3d`'s convention).
+    Cylinder { half_height: f64, radius: f64 },
+    /// A capsule along its frame's y axis.
+    Capsule { half_height: f64, radius: f64 },
+    /// A ball.
+    Ball(f64),
+    /// Anything else: only its bounding sphere is known.
+    Other,
+}
+
+/// A shape placed in the base frame, for separation proofs.
+#[derive(Debug, Clone, Copy)]
+struct Prim {
+    /// The centre of the shape (of its bounding sphere for [`Kind::Other`]).
+    c: Vector3<f64>,
+    /// The shape frame's axes (columns), in the base frame.
+    rot: Matrix3<f64>,
+    /// The radius of a sphere about `c` containing the shape.
+    bound: f64,
+    kind: Kind,
+}
+
+/// The separation-proof view of `shape`: its kind, its bounding radius, the
+/// centre used, and the axes the proof uses, all in the shape's frame.
+///
+/// A box's axes are reordered thinnest first: its thinnest face normal is
+/// the one most likely to separate (the table, a shelf board).
+fn describe(shape: &dyn Shape) -> (Kind, f64, Vector3<f64>, Matrix3<f64>) {
+    let (kind, bound, centre) = describe_unordered(shape);
+    match kind {
+        Kind::Cuboid(h) => {
+            let mut order = [0, 1, 2];
+            order.sort_by(|&i, &j| h[i].total_cmp(&h[j]));
+            let mut perm = Matrix3::zeros();
+            for (k, &i) in order.iter().enumerate() {
+                perm[(i, k)] = 1.0;
+            }
+            (Kind::Cuboid(order.map(|i| h[i])), bound, centre, perm)
+        }
+        _ => (kind, bound, centre, Matrix3::identity()),
+    }
+}
+
+fn describe_unordered(shape: &dyn Shape) -> (Kind, f64, Vector3<f64>) {
+    let f = |v: f32| v as f64;
+    if let Some(b) = shape.as_cuboid() {
+        let h = [
+            f(b.half_extents.x),
+            f(b.half_extents.y),
+            f(b.half_extents.z),
+        ];
+        let bound = (h[0] * h[0] + h[1] * h[1] + h[2] * h[2]).sqrt();
+        (Kind::Cuboid(h), bound, Vector3::zeros())
+    } else if let Some(c) = shape.as_cylinder() {
+        let (half_height, radius) = (f(c.half_height), f(c.radius));
+        let bound = half_height.hypot(radius);
+        (
+            Kind::Cylinder {
+                half_height,
+                radius,
+            },
+            bound,
+            Vector3::zeros(),
+        )
+    } else if let Some(b) = shape.as_ball() {
+        (Kind::Ball(f(b.radius)), f(b.radius), Vector3::zeros())
+    } else if let Some(c) = shape.as_capsule().filter(|c| {
+        // Only capsules centred on the y axis (as built from URDF); others
+        // fall back to their bounding sphere.
+        c.segment.a.x == 0.0
+            && c.segment.a.z == 0.0
+            && c.segment.b.x == 0.0
+            && c.segment.b.z == 0.0
+            && c.segment.a.y == -c.segment.b.y
+    }) {
+        let half_height = f(c.segment.b.y).abs();
+        let radius = f(c.radius);
+        (
+            Kind::Capsule {
+                half_height,
+                radius,
+            },
+            half_height + radius,
+            Vector3::zeros(),
+        )
+    } else {
+        let bs = shape.compute_local_bounding_sphere();
+        let c = bs.center();
+        (
+            Kind::Other,
+            f(bs.radius()),
+            Vector3::new(f(c.x), f(c.y), f(c.z)),
+        )
+    }
+}
+
+impl Prim {
+    /// Half the width of the shape's projection on `n`, times `|n|`
+    /// (`norm` is `|n|`).
+    #[inline]
+    fn extent(&self, n: &Vector3<f64>, norm: f64) -> f64 {
+        match self.kind {
+            Kind::Cuboid(h) => {
+                h[0] * n.dot(&self.rot.column(0)).abs()
+                    + h[1] * n.dot(&self.rot.column(1)).abs()
+                    + h[2] * n.dot(&self.rot.column(2)).abs()
+            }
+            Kind::Cylinder {
+                half_height,
+                radius,
+            } => {
+                let a = n.dot(&self.rot.column(1));
+                half_height * a.abs() + radius * (norm * norm - a * a).max(0.0).sqrt()
+            }
+            Kind::Capsule {
+                half_height,
+                radius,
+            } => half_height * n.dot(&self.rot.column(1)).abs() + radius * norm,
+            Kind::Ball(r) => r * norm,
+            Kind::Other => self.bound * norm,
+        }
+    }
+
+    /// The directions a separating axis is sought along: box face normals,
+    /// or the axis of a cylinder or capsule.
+    #[inline]
+    fn axes(&self) -> (usize, [Vector3<f64>; 3]) {
+        let col = |i: usize| self.rot.column(i).into_owned();
+        match self.kind {
+            Kind::Cuboid(_) => (3, [col(0), col(1), col(2)]),
+            Kind::Cylinder { .. } | Kind::Capsule { .. } => (1, [col(1); 3]),
+            Kind::Ball(_) | Kind::Other => (0, [Vector3::zeros(); 3]),
+        }
+    }
+
+    /// The core segment (axis) of a cylinder or capsule.
+    #[inline]
+    fn segment(&self) -> Option<(Point3<f64>, Point3<f64>)> {
+        match self.kind {
+            Kind::Cylinder { half_height, .. } | Kind::Capsule { half_height, .. } => {
+                let h = self.rot.column(1) * half_height;
+                Some((Point3::from(self.c - h), Point3::from(self.c + h)))
+            }
+            _ => None,
+        }
+    }
+}
+
+/// Whether `n` separates `a` and `b` (`d` = `b.c - a.c`) by more than
+/// [`SEPARATION_MARGIN`]. `n` need not be unit length.
+#[inline]
+fn separates(a: &Prim, b: &Prim, d: &Vector3<f64>, n: &Vector3<f64>) -> bool {
+    let n2 = n.norm_squared();
+    if n2 < 1e-12 {
+        return false;
+    }
+    let norm = n2.sqrt();
+    n.dot(d).abs() > a.extent(n, norm) + b.extent(n, norm) + SEPARATION_MARGIN * norm
+}
+
+/// Whether `a` and `b` are proved apart by more than [`SEPARATION_MARGIN`].
+/// `false` means "not proved", not "touching".
+fn proved_apart(a: &Prim, b: &Prim) -> bool {
+    let d = b.c - a.c;
+    let r = a.bound + b.bound + SEPARATION_MARGIN;
+    if d.norm_squared() > r * r {
+        return true;
+    }
+    // A shape near a bigger box: its bounding sphere against the box.
+    if (matches!(b.kind, Kind::Cuboid(_)) && b.bound > a.bound && sphere_apart(&a.c, a.bound, b))
+        || (matches!(a.kind, Kind::Cuboid(_))
+            && a.bound > b.bound
+            && sphere_apart(&b.c, b.bound, a))
+    {
+        return true;
+    }
+    // Two cylinders (or capsules): the line between the closest points of
+    // their axes is the best single candidate.
+    if let (Some((p1, q1)), Some((p2, q2))) = (a.segment(), b.segment()) {
+        let (x, y) = closest_points(&p1, &q1, &p2, &q2);
+        if separates(a, b, &d, &(y - x)) {
+            return true;
+        }
+    }
+    let (na, axes_a) = a.axes();
+    let (nb, axes_b) = b.axes();
+    // Face normals and axes; the bigger shape first (an obstacle box, the
+    // table), whose faces separate most often.
+    let (first, second) = if a.bound >= b.bound {
+        (&axes_a[..na], &axes_b[..nb])
+    } else {
+        (&axes_b[..nb], &axes_a[..na])
+    };
+    if first.iter().chain(second).any(|n| separates(a, b, &d, n)) {
+        return true;
+    }
+    if separates(a, b, &d, &d) {
+        return true;
+    }
+    axes_a[..na].iter().any(|u| {
+        axes_b[..nb]
+            .iter()
+            .any(|v| separates(a, b, &d, &u.cross(v)))
+    })
 }
 
 /// A static obstacle.
@@ -55,12 +283,8 @@ pub struct Obstacle {
     /// Its pose in the arm's base frame.
     pub pose: Isometry3<f64>,
     pose32: Pose,
-    centre: Point3<f64>,
-    radius: f64,
-    /// Half extents if the shape is a box, for the fast segment test.
-    half_extents: Option<nalgebra::Vector3<f64>>,
-    /// The inverse rotation, as a matrix.
-    inv_rot: nalgebra::Matrix3<f64>,
+    /// Its shape and pose for separation proofs.
+    prim: Prim,
 }
 
 impl std::fmt::Debug for Obstacle {
@@ -75,25 +299,19 @@ impl std::fmt::Debug for Obstacle {
 impl Obstacle {
     /// An obstacle of any `parry3d` shape.
     pub fn new(name: impl Into<String>, shape: SharedShape, pose: Isometry3<f64>) -> Self {
-        let bs = shape.compute_local_bounding_sphere();
-        let c = bs.center();
-        let centre = pose * Point3::new(c.x as f64, c.y as f64, c.z as f64);
-        let half_extents = shape.as_cuboid().map(|b| {
-            nalgebra::Vector3::new(
-                b.half_extents.x as f64,
-                b.half_extents.y as f64,
-                b.half_extents.z as f64,
-            )
-        });
+        let (kind, bound, centre, axes) = describe(shape.as_ref());
+        let prim = Prim {
+            c: (pose * Point3::from(centre)).coords,
+            rot: rot_of(&pose) * axes,
+            bound,
+            kind,
+        };
         Self {
             name: name.into(),
             pose32: to_pose(&pose),
             shape,
             pose,
-            centre,
-            radius: bs.radius() as f64,
-            half_extents,
-            inv_rot: pose.rotation.inverse().to_rotation_matrix().into_inner(),
+            prim,
         }
     }
 }
@@ -155,64 +373,97 @@ struct LinkShape {
     link: String,
     /// Index into the chain's `forward_all` output, or `None` for the base.
     frame: Option<usize>,
+    /// The shape's frame in its link frame (for the exact test).
     local: Isometry3<f64>,
     shape: SharedShape,
-    /// Bounding sphere radius (its centre is `link_points[0]`).
-    radius: f64,
-    /// A capsule containing the shape (segment ends in the shape's frame,
-    /// radius), for a fast conservative test before the exact one.
-    capsule: (Point3<f64>, Point3<f64>, f64),
-    /// The sphere centre and capsule ends in the link frame (precomputed, so
-    /// a check transforms three points per shape and nothing else).
-    link_points: [Point3<f64>; 3],
+    /// Index into the fast forward kinematics' frames (movable joints only),
+    /// or `None` for shapes that never move.
+    fast_frame: Option<usize>,
+    /// The shape's axes and centre in that frame (fixed joints folded in).
+    fast_rot: Matrix3<f64>,
+    fast_centre: Vector3<f64>,
+    bound: f64,
+    kind: Kind,
+    /// Index into the model's clusters.
+    cluster: usize,
 }
 
-/// A capsule containing `shape`, in its local frame.
-fn bounding_capsule(
-    shape: &dyn Shape,
-    centre: Point3<f64>,
+/// The shapes that ride on one frame, inside one bounding sphere: one test
+/// of the sphere can clear every shape in it.
+#[derive(Debug, Clone)]
+struct Cluster {
+    /// As [`LinkShape::fast_frame`].
+    fast_frame: Option<usize>,
+    /// The sphere's centre in that frame, and its radius.
+    centre: Vector3<f64>,
     radius: f64,
-) -> (Point3<f64>, Point3<f64>, f64) {
-    if let Some(b) = shape.as_cuboid() {
-        let h = [
-            b.half_extents.x as f64,
-            b.half_extents.y as f64,
-            b.half_extents.z as f64,
-        ];
-        let long = (0..3).max_by(|&i, &j| h[i].total_cmp(&h[j])).unwrap_or(0);
-        let r = (0..3)
-            .filter(|&i| i != long)
-            .map(|i| h[i] * h[i])
-            .sum::<f64>()
-            .sqrt();
-        let mut a = Point3::origin();
-        a[long] = -h[long];
-        let mut e = Point3::origin();
-        e[long] = h[long];
-        (a, e, r)
-    } else if let Some(c) = shape.as_cylinder() {
-        let h = c.half_height as f64;
-        (
-            Point3::new(0.0, -h, 0.0),
-            Point3::new(0.0, h, 0.0),
-            c.radius as f64,
-        )
-    } else if let Some(c) = shape.as_capsule() {
-        let p = |v: Vector| Point3::new(v.x as f64, v.y as f64, v.z as f64);
-        (p(c.segment.a), p(c.segment.b), c.radius as f64)
+}
+
+/// Whether a sphere is proved apart from an obstacle by more than
+/// [`SEPARATION_MARGIN`]: against a box, by the distance from the centre to
+/// the box (exact); against anything else, by bounding spheres.
+#[inline]
+fn sphere_apart(c: &Vector3<f64>, r: f64, o: &Prim) -> bool {
+    let m = r + SEPARATION_MARGIN;
+    let d = c - o.c;
+    if let Kind::Cuboid(h) = o.kind {
+        let mut out = 0.0;
+        for (k, &hk) in h.iter().enumerate() {
+            let x = d.dot(&o.rot.column(k)).abs() - hk;
+            if x > 0.0 {
+                out += x * x;
+            }
+        }
+        out > m * m
     } else {
-        (centre, centre, radius)
+        let m = m + o.bound;
+        d.norm_squared() > m * m
     }
+}
+
+/// How a movable joint moves, for the fast forward kinematics.
+#[derive(Debug, Clone, Copy)]
+enum Motion {
+    /// About the joint frame's z axis (every joint of the shipped arms).
+    RevoluteZ,
+    /// About another unit axis.
+    Revolute(Vector3<f64>),
+    /// Along a unit axis.
+    Prismatic(Vector3<f64>),
+}
+
+/// A movable joint for the fast forward kinematics: the fixed transform
+/// from the previous movable joint's frame (fixed joints folded in), then
+/// the motion.
+#[derive(Debug, Clone, Copy)]
+struct FkJoint {
+    rot: Matrix3<f64>,
+    trans: Vector3<f64>,
+    motion: Motion,
 }
 
 /// Squared distance between segments `p1 q1` and `p2 q2` (Ericson,
 /// Real-Time Collision Detection, 5.1.9).
+#[cfg(test)]
 fn segment_distance_sq(
     p1: &Point3<f64>,
     q1: &Point3<f64>,
     p2: &Point3<f64>,
     q2: &Point3<f64>,
 ) -> f64 {
+    let (x, y) = closest_points(p1, q1, p2, q2);
+    (x - y).norm_squared()
+}
+
+/// The closest points of segments `p1 q1` and `p2 q2` (Ericson, Real-Time
+/// Collision Detection, 5.1.9). Any pair of points gives a valid candidate
+/// axis; the closest pair gives the best one.
+fn closest_points(
+    p1: &Point3<f64>,
+    q1: &Point3<f64>,
+    p2: &Point3<f64>,
+    q2: &Point3<f64>,
+) -> (Point3<f64>, Point3<f64>) {
     let d1 = q1 - p1;
     let d2 = q2 - p2;
     let r = p1 - p2;
@@ -221,7 +472,7 @@ fn segment_distance_sq(
     let f = d2.dot(&r);
     let (s, t);
     if a <= 1e-18 && e <= 1e-18 {
-        return r.norm_squared();
+        return (*p1, *p2);
     }
     if a <= 1e-18 {
         s = 0.0;
@@ -251,40 +502,7 @@ fn segment_distance_sq(
             t = t0;
         }
     }
-    ((p1 + d1 * s) - (p2 + d2 * t)).norm_squared()
-}
-
-/// Whether segment `a b` (in a box's frame) meets the box of half extents
-/// `h` grown by `r` along every axis (a superset of the capsule touching the box).
-fn segment_hits_grown_box(
-    a: &Point3<f64>,
-    b: &Point3<f64>,
-    h: &nalgebra::Vector3<f64>,
-    r: f64,
-) -> bool {
-    let d = b - a;
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for i in 0..3 {
-        let lo = -h[i] - r;
-        let hi = h[i] + r;
-        if d[i].abs() < 1e-15 {
-            if a[i] < lo || a[i] > hi {
-                return false;
-            }
-        } else {
-            let inv = 1.0 / d[i];
-            let (mut ta, mut tb) = ((lo - a[i]) * inv, (hi - a[i]) * inv);
-            if ta > tb {
-                std::mem::swap(&mut ta, &mut tb);
-            }
-            t0 = t0.max(ta);
-            t1 = t1.min(tb);
-            if t0 > t1 {
-                return false;
-            }
-        }
-    }
-    true
+    (p1 + d1 * s, p2 + d2 * t)
 }
 
 /// The arm's collision geometry, with the self-collision pairs to check.
@@ -294,6 +512,12 @@ pub struct CollisionModel {
     shapes: Vec<LinkShape>,
     self_pairs: Vec<(usize, usize)>,
     reference: Vec<f64>,
+    fk: Vec<FkJoint>,
+    clusters: Vec<Cluster>,
+    /// The pairs of clusters that hold at least one self pair, and for each
+    /// self pair the index of its cluster pair there.
+    cluster_pairs: Vec<(usize, usize)>,
+    pair_cluster: Vec<usize>,
 }
 
 impl std::fmt::Debug for CollisionModel {
@@ -308,19 +532,18 @@ impl std::fmt::Debug for CollisionModel {
 /// Scratch space for checks, reused to avoid allocation.
 #[derive(Debug, Default, Clone)]
 pub struct Scratch {
+    /// The exact link frames (`Chain::forward_all`), computed only when a
+    /// pair needs the exact test.
     frames: Vec<Isometry3<f64>>,
-    matrices: Vec<(nalgebra::Matrix3<f64>, nalgebra::Vector3<f64>)>,
-    placed: Vec<Placed>,
-}
-
-/// A shape placed in the base frame.
-#[derive(Debug, Clone)]
-struct Placed {
-    /// The frame of the shape's link.
-    frame: Isometry3<f64>,
-    centre: Point3<f64>,
-    a: Point3<f64>,
-    b: Point3<f64>,
+    frames_ready: bool,
+    /// The fast forward kinematics' frames (movable joints).
+    fk: Vec<(Matrix3<f64>, Vector3<f64>)>,
+    /// Every arm shape, placed, for separation proofs.
+    prims: Vec<Prim>,
+    /// Cluster centres, placed.
+    cluster_centres: Vec<Vector3<f64>>,
+    /// Per cluster, the obstacles it may touch (bit `j` for obstacle `j`).
+    near: Vec<u64>,
 }
 
 fn shape_of(link: &str, g: &urdf_rs::Geometry) -> Result<(SharedShape, Isometry3<f64>)> {
@@ -359,6 +582,77 @@ fn shape_of(link: &str, g: &urdf_rs::Geometry) -> Result<(SharedShape, Isometry3
             });
         }
     })
+}
+
+fn rot_of(iso: &Isometry3<f64>) -> Matrix3<f64> {
+    iso.rotation.to_rotation_matrix().into_inner()
+}
+
+/// The fast forward kinematics of `chain`, and for each entry of
+/// `forward_all` the movable frame it rides on with the fixed transform from
+/// that frame.
+fn fast_kinematics(chain: &Chain) -> (Vec<FkJoint>, Vec<(Option<usize>, Isometry3<f64>)>) {
+    let mut fk = Vec::new();
+    let mut map = Vec::new();
+    // The fixed transform since the last movable frame.
+    let mut acc = Isometry3::identity();
+    let mut last = None;
+    for j in chain.joints() {
+        if j.kind == ChainJointKind::Fixed {
+            acc *= j.origin;
+            map.push((last, acc));
+            continue;
+        }
+        let pre = acc * j.origin;
+        let axis = j.axis.into_inner();
+        let motion = match j.kind {
+            ChainJointKind::Prismatic => Motion::Prismatic(axis),
+            _ if axis == Vector3::z() => Motion::RevoluteZ,
+            _ => Motion::Revolute(axis),
+        };
+        fk.push(FkJoint {
+            rot: rot_of(&pre),
+            trans: pre.translation.vector,
+            motion,
+        });
+        last = Some(fk.len() - 1);
+        acc = Isometry3::identity();
+        map.push((last, acc));
+    }
+    (fk, map)
+}
+
+/// Groups the shapes by the frame they ride on (the base's shapes apart,
+/// as they are never checked against the world), and bounds each group.
+fn cluster(shapes: &mut [LinkShape]) -> Vec<Cluster> {
+    let mut keys: Vec<(Option<usize>, bool)> = Vec::new();
+    for sh in shapes.iter_mut() {
+        let key = (sh.fast_frame, sh.frame.is_none());
+        sh.cluster = keys.iter().position(|&k| k == key).unwrap_or_else(|| {
+            keys.push(key);
+            keys.len() - 1
+        });
+    }
+    keys.iter()
+        .enumerate()
+        .map(|(k, &(fast_frame, _))| {
+            let members: Vec<&LinkShape> = shapes.iter().filter(|sh| sh.cluster == k).collect();
+            let centre = members
+                .iter()
+                .map(|sh| sh.fast_centre)
+                .sum::<Vector3<f64>>()
+                / members.len() as f64;
+            let radius = members
+                .iter()
+                .map(|sh| (sh.fast_centre - centre).norm() + sh.bound)
+                .fold(0.0, f64::max);
+            Cluster {
+                fast_frame,
+                centre,
+                radius,
+            }
+        })
+        .collect()
 }
 
 impl CollisionModel {
@@ -443,31 +737,36 @@ impl CollisionModel {
             }
         }
 
+        let (fk, fast_map) = fast_kinematics(chain);
         let mut shapes = Vec::new();
         for link in &robot.links {
             let Some(&(frame, link_local)) = frame_of.get(&link.name) else {
                 continue;
             };
+            let (fast_frame, fold) = match frame {
+                Some(i) => fast_map[i],
+                None => (None, Isometry3::identity()),
+            };
             for c in &link.collision {
                 let (shape, align) = shape_of(&link.name, &c.geometry)?;
-                let bs = shape.compute_local_bounding_sphere();
-                let ctr = bs.center();
-                let centre = Point3::new(ctr.x as f64, ctr.y as f64, ctr.z as f64);
-                let radius = bs.radius() as f64;
-                let capsule = bounding_capsule(shape.as_ref(), centre, radius);
+                let (kind, bound, centre, axes) = describe(shape.as_ref());
                 let local = link_local * urdf_pose(&c.origin) * align;
-                let link_points = [local * centre, local * capsule.0, local * capsule.1];
+                let fast = fold * local;
                 shapes.push(LinkShape {
                     link: link.name.clone(),
                     frame,
                     local,
                     shape,
-                    radius,
-                    capsule,
-                    link_points,
+                    fast_frame,
+                    fast_rot: rot_of(&fast) * axes,
+                    cluster: 0,
+                    fast_centre: (fast * Point3::from(centre)).coords,
+                    bound,
+                    kind,
                 });
             }
         }
+        let clusters = cluster(&mut shapes);
         let (lower, upper) = chain.limits();
         let reference: Vec<f64> = lower
             .iter()
@@ -479,6 +778,10 @@ impl CollisionModel {
             shapes,
             self_pairs: Vec::new(),
             reference,
+            fk,
+            clusters,
+            cluster_pairs: Vec::new(),
+            pair_cluster: Vec::new(),
         };
         // Candidate pairs: different links, not adjacent, not in one rigid group.
         let mut pairs = Vec::new();
@@ -496,10 +799,21 @@ impl CollisionModel {
                 pairs.push((a, b));
             }
         }
-        // Drop the pairs that touch in the reference pose.
+        // Drop the pairs that touch in the reference pose (exact test only).
         let mut scratch = Scratch::default();
-        model.place(&model.reference.clone(), &mut scratch);
-        pairs.retain(|&(a, b)| !model.pair_hits(a, b, &scratch));
+        let reference = model.reference.clone();
+        pairs.retain(|&(a, b)| !model.exact_pair_hits(a, b, &reference, &mut scratch));
+        for &(a, b) in &pairs {
+            let key = (model.shapes[a].cluster, model.shapes[b].cluster);
+            let at = match model.cluster_pairs.iter().position(|&k| k == key) {
+                Some(at) => at,
+                None => {
+                    model.cluster_pairs.push(key);
+                    model.cluster_pairs.len() - 1
+                }
+            };
+            model.pair_cluster.push(at);
+        }
         model.self_pairs = pairs;
         Ok(model)
     }
@@ -527,80 +841,96 @@ impl CollisionModel {
             .collect()
     }
 
+    /// Places every shape at `q` for separation proofs (matrix forward
+    /// kinematics over the movable joints only), and forgets the exact
+    /// frames of the previous check.
     fn place(&self, q: &[f64], s: &mut Scratch) {
-        self.chain.forward_all(q, &mut s.frames);
-        s.matrices.clear();
-        s.matrices.extend(s.frames.iter().map(|f| {
-            (
-                f.rotation.to_rotation_matrix().into_inner(),
-                f.translation.vector,
-            )
-        }));
-        s.placed.clear();
+        s.frames_ready = false;
+        s.fk.clear();
+        let mut rot = Matrix3::identity();
+        let mut trans = Vector3::zeros();
+        for (k, j) in self.fk.iter().enumerate() {
+            let v = q.get(k).copied().unwrap_or(0.0);
+            trans += rot * j.trans;
+            rot *= j.rot;
+            match j.motion {
+                Motion::RevoluteZ => {
+                    let (sn, cs) = v.sin_cos();
+                    let (x, y) = (rot.column(0).into_owned(), rot.column(1).into_owned());
+                    rot.set_column(0, &(x * cs + y * sn));
+                    rot.set_column(1, &(y * cs - x * sn));
+                }
+                Motion::Revolute(axis) => {
+                    rot *= nalgebra::Rotation3::from_axis_angle(
+                        &nalgebra::Unit::new_unchecked(axis),
+                        v,
+                    )
+                    .into_inner();
+                }
+                Motion::Prismatic(axis) => trans += rot * (axis * v),
+            }
+            s.fk.push((rot, trans));
+        }
+        s.prims.clear();
         for sh in &self.shapes {
-            let (frame, (rot, t)) = match sh.frame {
-                Some(i) => (s.frames[i], s.matrices[i]),
-                None => (
-                    Isometry3::identity(),
-                    (nalgebra::Matrix3::identity(), nalgebra::Vector3::zeros()),
-                ),
+            let (c, r) = match sh.fast_frame {
+                Some(k) => {
+                    let (rot, trans) = &s.fk[k];
+                    (rot * sh.fast_centre + trans, rot * sh.fast_rot)
+                }
+                None => (sh.fast_centre, sh.fast_rot),
             };
-            let [c, a, b] = sh.link_points.map(|p| Point3::from(rot * p.coords + t));
-            s.placed.push(Placed {
-                frame,
-                centre: c,
-                a,
-                b,
+            s.prims.push(Prim {
+                c,
+                rot: r,
+                bound: sh.bound,
+                kind: sh.kind,
             });
         }
+        s.cluster_centres.clear();
+        s.cluster_centres
+            .extend(self.clusters.iter().map(|cl| match cl.fast_frame {
+                Some(k) => s.fk[k].0 * cl.centre + s.fk[k].1,
+                None => cl.centre,
+            }));
     }
 
-    /// The exact pose of shape `i` (only needed for exact tests).
-    fn pose_of(&self, i: usize, s: &Scratch) -> Pose {
-        to_pose(&(s.placed[i].frame * self.shapes[i].local))
+    /// The exact pose of shape `i`, from the chain's own forward kinematics
+    /// (computed once per check, on first need).
+    fn exact_pose(&self, i: usize, q: &[f64], s: &mut Scratch) -> Pose {
+        if !s.frames_ready {
+            self.chain.forward_all(q, &mut s.frames);
+            s.frames_ready = true;
+        }
+        let sh = &self.shapes[i];
+        let frame = sh.frame.map_or(Isometry3::identity(), |f| s.frames[f]);
+        to_pose(&(frame * sh.local))
     }
 
-    fn pair_hits(&self, a: usize, b: usize, s: &Scratch) -> bool {
-        let (pa, pb) = (&s.placed[a], &s.placed[b]);
-        let (sa, sb) = (&self.shapes[a], &self.shapes[b]);
-        let r = sa.radius + sb.radius;
-        if (pa.centre - pb.centre).norm_squared() > r * r {
-            return false;
-        }
-        let r = sa.capsule.2 + sb.capsule.2;
-        if segment_distance_sq(&pa.a, &pa.b, &pb.a, &pb.b) > r * r {
-            return false;
-        }
+    fn exact_pair_hits(&self, a: usize, b: usize, q: &[f64], s: &mut Scratch) -> bool {
+        let (pa, pb) = (self.exact_pose(a, q, s), self.exact_pose(b, q, s));
         hits(
-            &self.pose_of(a, s),
-            sa.shape.as_ref(),
-            &self.pose_of(b, s),
-            sb.shape.as_ref(),
+            &pa,
+            self.shapes[a].shape.as_ref(),
+            &pb,
+            self.shapes[b].shape.as_ref(),
         )
     }
 
-    fn obstacle_hits(&self, i: usize, o: &Obstacle, s: &Scratch) -> bool {
-        let (p, sh) = (&s.placed[i], &self.shapes[i]);
-        let r = sh.radius + o.radius;
-        if (p.centre - o.centre).norm_squared() > r * r {
-            return false;
-        }
-        if let Some(h) = &o.half_extents {
-            let a = Point3::from(o.inv_rot * (p.a.coords - o.pose.translation.vector));
-            let b = Point3::from(o.inv_rot * (p.b.coords - o.pose.translation.vector));
-            if !segment_hits_grown_box(&a, &b, h, sh.capsule.2) {
-                return false;
-            }
-        }
+    fn exact_obstacle_hits(&self, i: usize, o: &Obstacle, q: &[f64], s: &mut Scratch) -> bool {
+        let p = self.exact_pose(i, q, s);
         hits(
-            &self.pose_of(i, s),
-            sh.shape.as_ref(),
+            &p,
+            self.shapes[i].shape.as_ref(),
             &o.pose32,
             o.shape.as_ref(),
         )
     }
 
     /// The first collision at `q`, as (arm link, other link or obstacle).
+    ///
+    /// Obstacles are checked first (each arm shape against every obstacle,
+    /// in order), then the self-collision pairs.
     pub fn first_collision(
         &self,
         q: &[f64],
@@ -608,19 +938,53 @@ impl CollisionModel {
         s: &mut Scratch,
     ) -> Option<(String, String)> {
         self.place(q, s);
+        // Which obstacles each cluster may touch: one sphere test clears a
+        // cluster's shapes (past 64 obstacles, every shape tests every one).
+        let obstacles = &world.obstacles;
+        let cull = obstacles.len() <= 64;
+        s.near.clear();
+        for (k, cl) in self.clusters.iter().enumerate() {
+            let c = &s.cluster_centres[k];
+            let mut near = 0u64;
+            for (j, o) in obstacles.iter().enumerate() {
+                if !cull || !sphere_apart(c, cl.radius, &o.prim) {
+                    near |= 1 << (j % 64);
+                }
+            }
+            s.near.push(near);
+        }
         for (i, sh) in self.shapes.iter().enumerate() {
             // The base is bolted to whatever it stands on.
             if sh.frame.is_none() {
                 continue;
             }
-            for o in &world.obstacles {
-                if self.obstacle_hits(i, o, s) {
+            let near = s.near[sh.cluster];
+            if near == 0 {
+                continue;
+            }
+            for (j, o) in obstacles.iter().enumerate() {
+                if cull && near & (1 << j) == 0 {
+                    continue;
+                }
+                if !proved_apart(&s.prims[i], &o.prim) && self.exact_obstacle_hits(i, o, q, s) {
                     return Some((sh.link.clone(), o.name.clone()));
                 }
             }
         }
-        for &(a, b) in &self.self_pairs {
-            if self.pair_hits(a, b, s) {
+        // One sphere test per pair of clusters clears all its shape pairs.
+        let cull = self.cluster_pairs.len() <= 64;
+        let mut near = 0u64;
+        for (k, &(a, b)) in self.cluster_pairs.iter().enumerate() {
+            let r = self.clusters[a].radius + self.clusters[b].radius + SEPARATION_MARGIN;
+            if !cull || (s.cluster_centres[a] - s.cluster_centres[b]).norm_squared() <= r * r {
+                near |= 1 << (k % 64);
+            }
+        }
+        for (&(a, b), &k) in self.self_pairs.iter().zip(&self.pair_cluster) {
+            if cull && near & (1 << k) == 0 {
+                continue;
+            }
+            if !proved_apart(&s.prims[a], &s.prims[b]) && self.exact_pair_hits(a, b, q, s) {
                 return Some((self.shapes[a].link.clone(), self.shapes[b].link.clone()));
             }
         }
@@ -685,6 +1049,73 @@ mod tests {
     use super::*;
     use robot_interface::SplitMix64;
 
+    /// The plain exact check, as a reference: `parry3d`'s intersection test
+    /// on every obstacle pair and self pair, in the order `first_collision`
+    /// documents, with no separation proofs and no scratch state.
+    fn reference_first_collision(
+        model: &CollisionModel,
+        q: &[f64],
+        world: &World,
+    ) -> Option<(String, String)> {
+        let mut frames = Vec::new();
+        model.chain.forward_all(q, &mut frames);
+        let pose = |i: usize| {
+            let sh = &model.shapes[i];
+            to_pose(&(sh.frame.map_or(Isometry3::identity(), |f| frames[f]) * sh.local))
+        };
+        for (i, sh) in model.shapes.iter().enumerate() {
+            if sh.frame.is_none() {
+                continue;
+            }
+            for o in &world.obstacles {
+                if hits(&pose(i), sh.shape.as_ref(), &o.pose32, o.shape.as_ref()) {
+                    return Some((sh.link.clone(), o.name.clone()));
+                }
+            }
+        }
+        for &(a, b) in &model.self_pairs {
+            let (sa, sb) = (&model.shapes[a], &model.shapes[b]);
+            if hits(&pose(a), sa.shape.as_ref(), &pose(b), sb.shape.as_ref()) {
+                return Some((sa.link.clone(), sb.link.clone()));
+            }
+        }
+        None
+    }
+
+    /// Every pair's separation proof is sound at `q`: a pair proved apart is
+    /// apart for the exact test too. Returns (pairs, pairs proved apart).
+    fn proofs_are_sound(model: &CollisionModel, q: &[f64], world: &World) -> (usize, usize) {
+        let mut s = Scratch::default();
+        model.place(q, &mut s);
+        let (mut pairs, mut proved) = (0, 0);
+        let mut check = |apart: bool, exact: bool, what: &dyn Fn() -> String| {
+            pairs += 1;
+            proved += usize::from(apart);
+            assert!(!(apart && exact), "{} proved apart but touching", what());
+        };
+        for (i, sh) in model.shapes.iter().enumerate() {
+            if sh.frame.is_none() {
+                continue;
+            }
+            for o in &world.obstacles {
+                let apart = proved_apart(&s.prims[i], &o.prim);
+                let exact = model.exact_obstacle_hits(i, o, q, &mut s);
+                check(apart, exact, &|| {
+                    format!("{} / {} at {q:?}", sh.link, o.name)
+                });
+            }
+        }
+        for &(a, b) in &model.self_pairs {
+            let apart = proved_apart(&s.prims[a], &s.prims[b]);
+            let exact = model.exact_pair_hits(a, b, q, &mut s);
+            check(apart, exact, &|| {
+                let (la, lb) = (&model.shapes[a].link, &model.shapes[b].link);
+                format!("{la} / {lb} at {q:?}")
+            });
+        }
+        (pairs, proved)
+    }
+
     #[test]
     fn segment_distance_matches_brute_force() {
         let mut rng = SplitMix64::new(4);
@@ -714,6 +1145,201 @@ mod tests {
     }
 
     #[test]
+    fn the_fast_kinematics_match_the_chain() {
+        let (model, _) = ur5e_on_the_tabletop();
+        let mut rng = SplitMix64::new(12);
+        let mut s = Scratch::default();
+        let mut frames = Vec::new();
+        for _ in 0..500 {
+            let q: Vec<f64> = (0..6).map(|_| rng.range(-6.3, 6.3)).collect();
+            model.place(&q, &mut s);
+            model.chain.forward_all(&q, &mut frames);
+            for (sh, p) in model.shapes.iter().zip(&s.prims) {
+                let exact = sh.frame.map_or(Isometry3::identity(), |f| frames[f]) * sh.local;
+                assert!((exact.translation.vector - p.c).norm() < 1e-12);
+                let axes = describe(sh.shape.as_ref()).3;
+                assert!((rot_of(&exact) * axes - p.rot).norm() < 1e-12);
+            }
+        }
+    }
+
+    /// Random pairs of primitives, many of them within a few millimetres of
+    /// each other: whenever a separation proof says "apart", `parry3d`
+    /// measures a gap of nearly [`SEPARATION_MARGIN`] or more.
+    #[test]
+    fn a_separation_proof_implies_a_measured_gap() {
+        let mut rng = SplitMix64::new(77);
+        let shape = |rng: &mut SplitMix64| -> SharedShape {
+            let which = rng.next_u64() % 5;
+            let mut d = || rng.range(0.005, 0.3) as f32;
+            match which {
+                0 => SharedShape::cuboid(d(), d(), d()),
+                1 => SharedShape::cylinder(d(), d()),
+                2 => SharedShape::ball(d()),
+                3 => SharedShape::capsule_y(d(), d()),
+                _ => SharedShape::round_cuboid(d(), d(), d(), 0.01),
+            }
+        };
+        let pose = |rng: &mut SplitMix64, spread: f64| {
+            let axis = nalgebra::Vector3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            Isometry3::new(
+                nalgebra::Vector3::new(
+                    rng.range(-spread, spread),
+                    rng.range(-spread, spread),
+                    rng.range(-spread, spread),
+                ),
+                axis * rng.range(0.0, 1.0),
+            )
+        };
+        let (mut proved, mut close) = (0, 0);
+        for _ in 0..20_000 {
+            let (sa, sb) = (shape(&mut rng), shape(&mut rng));
+            let a = Obstacle::new("a", sa, pose(&mut rng, 0.3));
+            let mut pb = pose(&mut rng, 0.3);
+            // Slide b along the line of centres to within a few mm of contact.
+            let dir = (pb.translation.vector - a.pose.translation.vector)
+                .try_normalize(1e-9)
+                .unwrap_or(nalgebra::Vector3::x());
+            let b0 = Obstacle::new("b", sb.clone(), pb);
+            if let Ok(Some(toi)) = parry3d::query::cast_shapes(
+                &b0.pose32,
+                Vector::new(-dir.x as f32, -dir.y as f32, -dir.z as f32),
+                b0.shape.as_ref(),
+                &a.pose32,
+                Vector::ZERO,
+                a.shape.as_ref(),
+                parry3d::query::ShapeCastOptions::default(),
+            ) {
+                let short = if rng.next_u64() % 2 == 0 { 0.005 } else { 0.1 };
+                let back = f64::from(toi.time_of_impact) - rng.range(0.0, short);
+                pb.translation.vector -= dir * back;
+            }
+            let b = Obstacle::new("b", sb, pb);
+            let gap =
+                parry3d::query::distance(&a.pose32, a.shape.as_ref(), &b.pose32, b.shape.as_ref())
+                    .expect("supported pair")
+                    .distance;
+            close += usize::from(gap < 0.005);
+            if proved_apart(&a.prim, &b.prim) {
+                proved += 1;
+                assert!(
+                    f64::from(gap) > 0.9 * SEPARATION_MARGIN,
+                    "proved apart at a gap of {gap}: {:?} / {:?}",
+                    a.prim,
+                    b.prim
+                );
+            }
+        }
+        assert!(
+            proved > 2_000 && close > 5_000,
+            "{proved} proved, {close} close"
+        );
+    }
+
+    /// The UR5e with its gripper, in the benchmark's tabletop world plus a
+    /// sphere and a cylinder (shapes the proofs know less about).
+    fn ur5e_on_the_tabletop() -> (CollisionModel, World) {
+        let urdf = backend_sim::assets_dir().join("arms/ur5e/ur5e.urdf");
+        let chain = Chain::from_urdf_file(&urdf, "base_link", "tcp").expect("chain");
+        let model = CollisionModel::from_urdf_file(&urdf, &chain).expect("model");
+        let mut w = World::new();
+        let t = Isometry3::translation;
+        w.add_box("table", [1.2, 1.4, 0.04], t(0.4, 0.0, -0.02));
+        w.add_box("shelf_low", [0.3, 0.6, 0.02], t(0.1, 0.65, 0.35));
+        w.add_box("shelf_high", [0.3, 0.6, 0.02], t(0.1, 0.65, 0.70));
+        w.add_box("shelf_side", [0.3, 0.02, 0.72], t(0.1, 0.95, 0.36));
+        w.add_box("box_front", [0.12, 0.12, 0.25], t(0.55, 0.0, 0.125));
+        w.add_box("box_right", [0.15, 0.1, 0.2], t(0.2, -0.5, 0.1));
+        w.add_box("box_back", [0.1, 0.2, 0.3], t(-0.45, 0.1, 0.15));
+        w.add_box("box_left", [0.1, 0.1, 0.4], t(0.5, 0.45, 0.2));
+        w.add_box(
+            "tilted",
+            [0.2, 0.05, 0.3],
+            Isometry3::new(
+                nalgebra::Vector3::new(-0.3, -0.45, 0.4),
+                nalgebra::Vector3::new(0.3, 0.5, -0.2),
+            ),
+        );
+        w.add_sphere("ball", 0.08, [0.0, -0.6, 0.6]);
+        w.add_cylinder("post", 0.05, 0.5, t(-0.55, 0.5, 0.25));
+        (model, w)
+    }
+
+    /// The fast check gives the exact check's answer (the same collision, or
+    /// none) on seeded random configurations of the UR5e, and on
+    /// configurations found by bisection to lie within nanometres of first
+    /// contact, where a proof that claimed too much would show.
+    #[test]
+    fn the_fast_check_answers_as_the_plain_exact_check() {
+        let (model, world) = ur5e_on_the_tabletop();
+        let (lo, hi) = model.chain.limits();
+        let mut rng = SplitMix64::new(2026);
+        let mut s = Scratch::default();
+        let random = |rng: &mut SplitMix64| -> Vec<f64> {
+            lo.iter().zip(&hi).map(|(l, h)| rng.range(*l, *h)).collect()
+        };
+        let same = |q: &[f64], s: &mut Scratch| -> bool {
+            let fast = model.first_collision(q, &world, s);
+            let exact = reference_first_collision(&model, q, &world);
+            assert_eq!(fast, exact, "q = {q:?}");
+            exact.is_none()
+        };
+        let (mut free, mut hit) = (Vec::new(), Vec::new());
+        for _ in 0..4000 {
+            let q = random(&mut rng);
+            if same(&q, &mut s) {
+                free.push(q);
+            } else {
+                hit.push(q);
+            }
+        }
+        assert!(
+            free.len() > 400 && hit.len() > 400,
+            "{} free, {} in collision: test both outcomes",
+            free.len(),
+            hit.len()
+        );
+        // Bisect from free to colliding configurations down to the contact.
+        let mut boundary = 0;
+        for (a, b) in free.iter().zip(&hit).take(300) {
+            let at =
+                |t: f64| -> Vec<f64> { a.iter().zip(b).map(|(x, y)| x + t * (y - x)).collect() };
+            let (mut t0, mut t1) = (0.0, 1.0);
+            for _ in 0..50 {
+                let t = 0.5 * (t0 + t1);
+                if reference_first_collision(&model, &at(t), &world).is_none() {
+                    t0 = t;
+                } else {
+                    t1 = t;
+                }
+            }
+            for dt in [0.0, 1e-12, 1e-9, 1e-7, 1e-5, 1e-3] {
+                same(&at(t0 - dt), &mut s);
+                same(&at(t1 + dt), &mut s);
+            }
+            proofs_are_sound(&model, &at(t0), &world);
+            proofs_are_sound(&model, &at(t1), &world);
+            boundary += 1;
+        }
+        assert_eq!(boundary, 300);
+        // And pair by pair, on random configurations.
+        let (mut pairs, mut proved) = (0, 0);
+        for q in free.iter().chain(&hit).take(500) {
+            let (p, k) = proofs_are_sound(&model, q, &world);
+            pairs += p;
+            proved += k;
+        }
+        assert!(
+            proved * 10 > pairs * 8,
+            "only {proved} of {pairs} pairs proved apart"
+        );
+    }
+
+    #[test]
     fn the_prefilters_never_change_the_answer() {
         // Exact parry tests over every pair, against the filtered check.
         let urdf = backend_sim_free_urdf();
@@ -736,35 +1362,11 @@ mod tests {
         let mut collisions = 0;
         for _ in 0..2000 {
             let q: Vec<f64> = (0..chain.dof()).map(|_| rng.range(-3.0, 3.0)).collect();
-            let fast = model.first_collision(&q, &world, &mut s).is_some();
-            let slow = {
-                let mut hit = false;
-                for (i, sh) in model.shapes.iter().enumerate() {
-                    if sh.frame.is_none() {
-                        continue;
-                    }
-                    for o in &world.obstacles {
-                        hit |= hits(
-                            &model.pose_of(i, &s),
-                            sh.shape.as_ref(),
-                            &o.pose32,
-                            o.shape.as_ref(),
-                        );
-                    }
-                }
-                for &(a, b) in &model.self_pairs {
-                    let (sa, sb) = (&model.shapes[a], &model.shapes[b]);
-                    hit |= hits(
-                        &model.pose_of(a, &s),
-                        sa.shape.as_ref(),
-                        &model.pose_of(b, &s),
-                        sb.shape.as_ref(),
-                    );
-                }
-                hit
-            };
+            let fast = model.first_collision(&q, &world, &mut s);
+            let slow = reference_first_collision(&model, &q, &world);
             assert_eq!(fast, slow, "q = {q:?}");
-            collisions += usize::from(fast);
+            proofs_are_sound(&model, &q, &world);
+            collisions += usize::from(fast.is_some());
         }
         assert!(
             collisions > 100 && collisions < 1900,
