@@ -17,7 +17,7 @@ use crate::config::{CanSettings, MitJoint, Protocol};
 use crate::emulator::{MitMotor, MotorConfig, MotorHandle, spawn_motor};
 use crate::frame::CanFrame;
 use crate::master::IgnoredFrames;
-use crate::mit::{self, DISABLE, ENABLE, MitCommand, MitFamily};
+use crate::mit::{self, DISABLE, ENABLE, MitCommand, MitFamily, SET_ZERO};
 use crate::transport::{CanPort, IdFilter, TransportError};
 
 #[derive(Debug, Clone, Default)]
@@ -47,6 +47,8 @@ struct Shared {
     last_target: Vec<f64>,
     /// E-stop: damping only.
     damping: bool,
+    /// Motors being zeroed: the control loop leaves them alone.
+    zeroing: Vec<bool>,
     faults: Vec<Fault>,
     ignored: IgnoredFrames,
 }
@@ -99,6 +101,8 @@ fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
 /// - **`reset()`**: the enable frame (`FF FF FF FF FF FF FF FC`) to every
 ///   motor, waiting for each reply, and hold where the arm is.
 /// - **`disconnect()`**: the disable frame (`… FD`) to every motor.
+/// - **[`set_zero`](Self::set_zero)**: the set-zero frame (`… FE`), for
+///   calibration.
 ///
 /// The arm has no gripper (`control_gripper` is `Unsupported`).
 #[derive(Debug)]
@@ -157,6 +161,124 @@ impl MitArm {
                 ..MotorConfig::new(j.model, j.command_id, j.reply_id)
             })
             .collect()
+    }
+
+    /// Makes the current position of joint `joint` the motor's zero, with
+    /// the set-zero frame (`FF FF FF FF FF FF FF FE`), for calibration.
+    /// The joint must be at rest and the arm idle. To avoid a kick when
+    /// the motor's frame of reference jumps, the motor is first sent a
+    /// damping-only command (kp = 0), then the set-zero frame; its
+    /// set-point becomes the new measured position. Afterwards, joint
+    /// position = sign × (motor − zero_offset) with the motor reading 0
+    /// here, so set `zero_offset` in the config to match. The motor holds no
+    /// position for those few milliseconds: support a joint that gravity
+    /// loads before zeroing it.
+    ///
+    /// # Errors
+    /// [`RobotError::InvalidCommand`] for an unknown joint or while moving;
+    /// `NotConnected`, `EmergencyStopped`, `DeviceFault`; a
+    /// [`RobotError::Timeout`] if the motor does not confirm.
+    pub async fn set_zero(&self, joint: &str) -> Result<()> {
+        let s = self.session()?;
+        self.check_can_move(&s)?;
+        let i = self
+            .joints
+            .iter()
+            .position(|j| j.name == joint)
+            .ok_or_else(|| {
+                RobotError::invalid(
+                    "set_zero",
+                    format!("arm `{}` has no joint `{joint}`", self.model.name),
+                )
+            })?;
+        let _guard = self.motion.lock().await;
+        let j = &self.joints[i];
+        {
+            let mut sh = lock(&s.shared);
+            let moving = sh
+                .trajectory
+                .as_ref()
+                .is_some_and(|(t, t0)| t0.elapsed().as_secs_f64() < t.duration());
+            if moving || sh.motors[i].velocity.abs() > 0.05 {
+                return Err(RobotError::invalid(
+                    "set_zero",
+                    format!("joint `{joint}` is moving; stop it first"),
+                ));
+            }
+            sh.zeroing[i] = true;
+        }
+        let r = async {
+            let damping = MitCommand {
+                position: 0.0,
+                velocity: 0.0,
+                kp: 0.0,
+                kd: j.kd,
+                torque: 0.0,
+            };
+            self.send_and_wait(&s, i, mit::pack_command(&damping, &j.limits()), |_| true)
+                .await?;
+            self.send_and_wait(&s, i, SET_ZERO, |p| p.abs() < 0.01)
+                .await
+        }
+        .await;
+        let mut sh = lock(&s.shared);
+        if r.is_ok()
+            && let Some(p) = sh.motors[i].position
+        {
+            sh.setpoint[i] = j.from_motor(p);
+            sh.bias[i] = 0.0;
+            sh.last_target[i] = f64::NAN;
+            sh.trajectory = None;
+        }
+        sh.zeroing[i] = false;
+        r
+    }
+
+    /// Sends `frame` to motor `i` and waits for a newer reply whose motor
+    /// position passes `ok`.
+    async fn send_and_wait(
+        &self,
+        s: &Session,
+        i: usize,
+        frame: [u8; 8],
+        ok: impl Fn(f64) -> bool,
+    ) -> Result<()> {
+        let j = &self.joints[i];
+        let timeout = self
+            .settings
+            .timing
+            .reply_timeout
+            .max(self.settings.timing.cycle * 5);
+        let before = lock(&s.shared).motors[i].replies;
+        s.port
+            .send(CanFrame::eight(j.command_id, frame))
+            .await
+            .map_err(|e| transport_error(&self.label(i), e))?;
+        let deadline = Instant::now() + timeout;
+        loop {
+            let notified = s.notify.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            {
+                let sh = lock(&s.shared);
+                let m = &sh.motors[i];
+                if m.replies > before && m.position.is_some_and(&ok) {
+                    return Ok(());
+                }
+            }
+            if tokio::time::timeout_at(deadline, notified).await.is_err() {
+                return Err(RobotError::Timeout {
+                    operation: format!("set_zero {}", self.label(i)),
+                    waited: timeout,
+                    pending: vec![j.name.clone()],
+                    detail: format!(
+                        "{} did not confirm {}",
+                        self.label(i),
+                        CanFrame::eight(j.command_id, frame)
+                    ),
+                });
+            }
+        }
     }
 
     /// Frames dropped so far (unexpected DLC, unknown id).
@@ -440,10 +562,12 @@ async fn control_loop(
                         torque: 0.0,
                     }
                 };
-                frames.push(CanFrame::eight(
-                    j.command_id,
-                    mit::pack_command(&cmd, &j.limits()),
-                ));
+                if !sh.zeroing[i] {
+                    frames.push(CanFrame::eight(
+                        j.command_id,
+                        mit::pack_command(&cmd, &j.limits()),
+                    ));
+                }
             }
             if changed {
                 sh.trajectory = None;
@@ -493,6 +617,7 @@ impl RobotInterface for MitArm {
             bias: vec![0.0; n],
             last_target: vec![f64::NAN; n],
             damping: false,
+            zeroing: vec![false; n],
             faults: Vec::new(),
             ignored: IgnoredFrames::default(),
         }));

@@ -767,6 +767,23 @@ pub async fn the_mit_arm_comes_up_moves_and_reports_faults(m: Medium) {
     );
     arm.reset().await.unwrap();
     assert!(arm.status().await.unwrap().faults.is_empty());
+    // Set-zero: joint 5 (sign +1, offset 0) reads 0 where it stands, and
+    // holds there without a kick.
+    let before = arm.get_joint_positions().await.unwrap();
+    arm.set_zero("j5").await.unwrap();
+    let after = arm.get_joint_positions().await.unwrap();
+    assert!(after[4].abs() < 1e-3, "{after:?}");
+    assert!(
+        (after[0] - before[0]).abs() < 2e-3,
+        "other joints unaffected"
+    );
+    tokio::time::sleep(Duration::from_millis(200)).await;
+    assert!(arm.get_joint_positions().await.unwrap()[4].abs() < 2e-3);
+    assert!((arm.emulated_motors()[4].lock().position()).abs() < 2e-3);
+    assert_eq!(
+        arm.set_zero("nope").await.unwrap_err().kind(),
+        ErrorKind::InvalidCommand
+    );
     // A motor that stops answering is a fault too.
     arm.emulated_motors()[3].unplug();
     let st = wait_status(&arm, Duration::from_secs(2), |s| !s.faults.is_empty()).await;
