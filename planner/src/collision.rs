@@ -397,6 +397,8 @@ struct Cluster {
     /// The sphere's centre in that frame, and its radius.
     centre: Vector3<f64>,
     radius: f64,
+    /// Whether it is checked against the world (it is not the base's).
+    world: bool,
 }
 
 /// Whether a sphere is proved apart from an obstacle by more than
@@ -406,6 +408,10 @@ struct Cluster {
 fn sphere_apart(c: &Vector3<f64>, r: f64, o: &Prim) -> bool {
     let m = r + SEPARATION_MARGIN;
     let d = c - o.c;
+    let far = m + o.bound;
+    if d.norm_squared() > far * far {
+        return true;
+    }
     if let Kind::Cuboid(h) = o.kind {
         let mut out = 0.0;
         for (k, &hk) in h.iter().enumerate() {
@@ -416,8 +422,7 @@ fn sphere_apart(c: &Vector3<f64>, r: f64, o: &Prim) -> bool {
         }
         out > m * m
     } else {
-        let m = m + o.bound;
-        d.norm_squared() > m * m
+        false
     }
 }
 
@@ -514,10 +519,9 @@ pub struct CollisionModel {
     reference: Vec<f64>,
     fk: Vec<FkJoint>,
     clusters: Vec<Cluster>,
-    /// The pairs of clusters that hold at least one self pair, and for each
-    /// self pair the index of its cluster pair there.
-    cluster_pairs: Vec<(usize, usize)>,
-    pair_cluster: Vec<usize>,
+    /// The pairs of clusters that hold at least one self pair, each with the
+    /// range of `self_pairs` it holds (`self_pairs` is sorted by them).
+    cluster_pairs: Vec<(usize, usize, std::ops::Range<usize>)>,
 }
 
 impl std::fmt::Debug for CollisionModel {
@@ -635,7 +639,7 @@ fn cluster(shapes: &mut [LinkShape]) -> Vec<Cluster> {
     }
     keys.iter()
         .enumerate()
-        .map(|(k, &(fast_frame, _))| {
+        .map(|(k, &(fast_frame, base))| {
             let members: Vec<&LinkShape> = shapes.iter().filter(|sh| sh.cluster == k).collect();
             let centre = members
                 .iter()
@@ -650,6 +654,7 @@ fn cluster(shapes: &mut [LinkShape]) -> Vec<Cluster> {
                 fast_frame,
                 centre,
                 radius,
+                world: !base,
             }
         })
         .collect()
@@ -781,7 +786,6 @@ impl CollisionModel {
             fk,
             clusters,
             cluster_pairs: Vec::new(),
-            pair_cluster: Vec::new(),
         };
         // Candidate pairs: different links, not adjacent, not in one rigid group.
         let mut pairs = Vec::new();
@@ -803,16 +807,26 @@ impl CollisionModel {
         let mut scratch = Scratch::default();
         let reference = model.reference.clone();
         pairs.retain(|&(a, b)| !model.exact_pair_hits(a, b, &reference, &mut scratch));
+        // Group the pairs by the clusters they join (in order of first
+        // appearance, stable within a group), so that one sphere test per
+        // group can clear it.
+        let mut keys: Vec<(usize, usize)> = Vec::new();
         for &(a, b) in &pairs {
             let key = (model.shapes[a].cluster, model.shapes[b].cluster);
-            let at = match model.cluster_pairs.iter().position(|&k| k == key) {
-                Some(at) => at,
-                None => {
-                    model.cluster_pairs.push(key);
-                    model.cluster_pairs.len() - 1
-                }
-            };
-            model.pair_cluster.push(at);
+            if !keys.contains(&key) {
+                keys.push(key);
+            }
+        }
+        let key_of = |&(a, b): &(usize, usize)| {
+            let key = (model.shapes[a].cluster, model.shapes[b].cluster);
+            keys.iter().position(|&k| k == key).unwrap_or(0)
+        };
+        pairs.sort_by_key(key_of);
+        let mut start = 0;
+        for (k, &(ca, cb)) in keys.iter().enumerate() {
+            let end = start + pairs[start..].iter().take_while(|p| key_of(p) == k).count();
+            model.cluster_pairs.push((ca, cb, start..end));
+            start = end;
         }
         model.self_pairs = pairs;
         Ok(model)
@@ -946,6 +960,10 @@ impl CollisionModel {
         for (k, cl) in self.clusters.iter().enumerate() {
             let c = &s.cluster_centres[k];
             let mut near = 0u64;
+            if !cl.world {
+                s.near.push(near);
+                continue;
+            }
             for (j, o) in obstacles.iter().enumerate() {
                 if !cull || !sphere_apart(c, cl.radius, &o.prim) {
                     near |= 1 << (j % 64);
@@ -964,6 +982,9 @@ impl CollisionModel {
             }
             for (j, o) in obstacles.iter().enumerate() {
                 if cull && near & (1 << j) == 0 {
+                    if near >> j == 0 {
+                        break;
+                    }
                     continue;
                 }
                 if !proved_apart(&s.prims[i], &o.prim) && self.exact_obstacle_hits(i, o, q, s) {
@@ -972,20 +993,15 @@ impl CollisionModel {
             }
         }
         // One sphere test per pair of clusters clears all its shape pairs.
-        let cull = self.cluster_pairs.len() <= 64;
-        let mut near = 0u64;
-        for (k, &(a, b)) in self.cluster_pairs.iter().enumerate() {
-            let r = self.clusters[a].radius + self.clusters[b].radius + SEPARATION_MARGIN;
-            if !cull || (s.cluster_centres[a] - s.cluster_centres[b]).norm_squared() <= r * r {
-                near |= 1 << (k % 64);
-            }
-        }
-        for (&(a, b), &k) in self.self_pairs.iter().zip(&self.pair_cluster) {
-            if cull && near & (1 << k) == 0 {
+        for (ca, cb, range) in &self.cluster_pairs {
+            let r = self.clusters[*ca].radius + self.clusters[*cb].radius + SEPARATION_MARGIN;
+            if (s.cluster_centres[*ca] - s.cluster_centres[*cb]).norm_squared() > r * r {
                 continue;
             }
-            if !proved_apart(&s.prims[a], &s.prims[b]) && self.exact_pair_hits(a, b, q, s) {
-                return Some((self.shapes[a].link.clone(), self.shapes[b].link.clone()));
+            for &(a, b) in &self.self_pairs[range.clone()] {
+                if !proved_apart(&s.prims[a], &s.prims[b]) && self.exact_pair_hits(a, b, q, s) {
+                    return Some((self.shapes[a].link.clone(), self.shapes[b].link.clone()));
+                }
             }
         }
         None
