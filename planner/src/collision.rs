@@ -592,10 +592,13 @@ fn rot_of(iso: &Isometry3<f64>) -> Matrix3<f64> {
     iso.rotation.to_rotation_matrix().into_inner()
 }
 
+/// For one entry of `forward_all`: the fast frame it rides on (`None` for
+/// the base) and the fixed transform from that frame.
+type FrameOnFast = (Option<usize>, Isometry3<f64>);
+
 /// The fast forward kinematics of `chain`, and for each entry of
-/// `forward_all` the movable frame it rides on with the fixed transform from
-/// that frame.
-fn fast_kinematics(chain: &Chain) -> (Vec<FkJoint>, Vec<(Option<usize>, Isometry3<f64>)>) {
+/// `forward_all` where it rides on them.
+fn fast_kinematics(chain: &Chain) -> (Vec<FkJoint>, Vec<FrameOnFast>) {
     let mut fk = Vec::new();
     let mut map = Vec::new();
     // The fixed transform since the last movable frame.
@@ -1230,7 +1233,11 @@ mod tests {
                 a.shape.as_ref(),
                 parry3d::query::ShapeCastOptions::default(),
             ) {
-                let short = if rng.next_u64() % 2 == 0 { 0.005 } else { 0.1 };
+                let short = if rng.next_u64().is_multiple_of(2) {
+                    0.005
+                } else {
+                    0.1
+                };
                 let back = f64::from(toi.time_of_impact) - rng.range(0.0, short);
                 pb.translation.vector -= dir * back;
             }
