@@ -1,6 +1,7 @@
 //! The foundation's guarantees, run against every backend compiled in:
-//! the mock always, the simulator with the `sim` feature. Each check goes
-//! through the default safety stack, as an app would.
+//! the mock always, the simulator with the `sim` feature, and emulated
+//! CiA 402 drives on the in-process CAN bus with the `can` feature. Each
+//! check goes through the default safety stack, as an app would.
 
 #![allow(clippy::unwrap_used)]
 
@@ -19,11 +20,22 @@ fn sim() -> Box<dyn RobotInterface> {
     Box::new(armkit::sim::SimRobot::with_scene("tabletop").unwrap())
 }
 
+#[cfg(feature = "can")]
+fn can() -> Box<dyn RobotInterface> {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/can-ur5e-emulated.toml");
+    let text = std::fs::read_to_string(&path).unwrap();
+    let config: toml::Table = text.parse().unwrap();
+    let settings = config["can"].as_table().unwrap();
+    armkit::can::robot_from_config(settings, path.parent().unwrap()).unwrap()
+}
+
 fn backends() -> Vec<(&'static str, Factory)> {
     #[allow(unused_mut)]
     let mut v: Vec<(&'static str, Factory)> = vec![("mock", mock)];
     #[cfg(feature = "sim")]
     v.push(("sim", sim));
+    #[cfg(feature = "can")]
+    v.push(("can", can));
     v
 }
 
