@@ -22,7 +22,8 @@ fn sim() -> Box<dyn RobotInterface> {
 
 #[cfg(feature = "can")]
 fn can() -> Box<dyn RobotInterface> {
-    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/can-ur5e-emulated.toml");
+    let path =
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/can-ur5e-emulated.toml");
     let text = std::fs::read_to_string(&path).unwrap();
     let config: toml::Table = text.parse().unwrap();
     let settings = config["can"].as_table().unwrap();
