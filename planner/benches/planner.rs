@@ -9,7 +9,8 @@
 //!   shelf, four boxes around the arm): 100 seeded pairs of valid start and
 //!   goal configurations, each joint within ±π.
 //! - Collision: full self + world checks of collision-free configurations
-//!   (the worst case: no early exit), per second.
+//!   (the worst case: no early exit), per second: the best of ten 0.2 s
+//!   windows, and the mean over them.
 
 #![allow(missing_docs, clippy::unwrap_used)]
 
@@ -171,19 +172,29 @@ fn main() {
         times[times.len() * 95 / 100]
     );
 
-    // Collision checks.
+    // Collision checks: ten windows of 0.2 s; the figure is the best window
+    // (this runs on shared, noisy machines: the best window is the one the
+    // neighbours disturbed least), the mean over all windows is printed too.
     let mut s = Scratch::default();
-    let start = Instant::now();
-    let mut checks = 0u64;
-    while start.elapsed() < Duration::from_secs(2) {
-        for q in &configs {
-            std::hint::black_box(model.is_valid(q, &world, &mut s));
+    let (mut best, mut total_checks, mut total_time) = (0.0f64, 0u64, 0.0f64);
+    for _ in 0..10 {
+        let start = Instant::now();
+        let mut checks = 0u64;
+        while start.elapsed() < Duration::from_millis(200) {
+            for q in &configs {
+                std::hint::black_box(model.is_valid(q, &world, &mut s));
+            }
+            checks += configs.len() as u64;
         }
-        checks += configs.len() as u64;
+        let t = start.elapsed().as_secs_f64();
+        best = best.max(checks as f64 / t);
+        total_checks += checks;
+        total_time += t;
     }
+    println!("collision.checks_per_s: {best:.0} checks/s");
     println!(
-        "collision.checks_per_s: {:.0} checks/s",
-        checks as f64 / start.elapsed().as_secs_f64()
+        "collision.checks_per_s_mean: {:.0} checks/s",
+        total_checks as f64 / total_time
     );
     println!("collision.self_pairs: {} pairs", model.self_pair_count());
 }
