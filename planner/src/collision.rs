@@ -983,13 +983,20 @@ impl CollisionModel {
             if near == 0 {
                 continue;
             }
-            for (j, o) in obstacles.iter().enumerate() {
-                if cull && near & (1 << j) == 0 {
-                    if near >> j == 0 {
-                        break;
+            if cull {
+                // The near obstacles, in order.
+                let mut bits = near;
+                while bits != 0 {
+                    let j = bits.trailing_zeros() as usize;
+                    bits &= bits - 1;
+                    let o = &obstacles[j];
+                    if !proved_apart(&s.prims[i], &o.prim) && self.exact_obstacle_hits(i, o, q, s) {
+                        return Some((sh.link.clone(), o.name.clone()));
                     }
-                    continue;
                 }
+                continue;
+            }
+            for o in obstacles {
                 if !proved_apart(&s.prims[i], &o.prim) && self.exact_obstacle_hits(i, o, q, s) {
                     return Some((sh.link.clone(), o.name.clone()));
                 }
