@@ -28,10 +28,16 @@
 //! box face normals, cylinder axes, the line between the closest points of
 //! two cylinder axes, the line between the centres, and cross products of
 //! the shapes' axes). A pair is skipped only if one of these proves a gap
-//! wider than [`SEPARATION_MARGIN`], far more than the rounding of the
-//! poses to `f32` and `parry3d`'s own tolerance can close; every other pair
-//! gets the exact test. So the proofs only decide how often the exact test
-//! runs, never what it answers.
+//! wider than [`SEPARATION_MARGIN`], more than the rounding of the poses to
+//! `f32` and `parry3d`'s own errors can close; every other pair gets the
+//! exact test. So the proofs only decide how often the exact test runs,
+//! never what it answers.
+//!
+//! Two cheaper layers come first: the shapes riding on one frame share a
+//! bounding sphere (a *cluster*), tested once against each obstacle (against
+//! a box, by the exact sphere-to-box distance) and once against each other
+//! cluster; a cluster clear of an obstacle or of another cluster clears all
+//! its shapes' pairs with it.
 
 use std::collections::{HashMap, HashSet};
 use std::path::Path;
@@ -47,10 +53,16 @@ use crate::error::{PlanError, Result};
 /// The gap (m) a separation proof must show before a pair skips the exact
 /// test.
 ///
-/// The exact test runs on `f32` poses (rounding moves a shape by well under
-/// 1e-6 m within the arm's reach) and `parry3d`'s GJK has an absolute
-/// tolerance of about 1.2e-6 m; 0.1 mm is two orders of magnitude above
-/// both, and costs nothing measurable: pairs that close go to the exact test.
+/// It is set by `parry3d`, not by rounding (the `f32` poses are within
+/// 1e-6 m of the `f64` ones): `parry3d` 0.31.1's GJK-based
+/// `intersection_test` (cylinder or capsule against a box, a cylinder or a
+/// capsule) sometimes reports contact between shapes that its own
+/// `distance` query and a separating axis both put millimetres apart; the
+/// widest such gap seen in several million random near-contact pairs of the
+/// arm's shape sizes was about 7 mm. With 10 mm, a pair skipped by a proof
+/// is one the exact test would also call apart, so the fast check keeps the
+/// exact check's answers, false contacts included. Pairs closer than this
+/// are rare in free configurations, so the exact test stays rare.
 pub const SEPARATION_MARGIN: f64 = 0.01;
 
 fn to_pose(iso: &Isometry3<f64>) -> Pose {
@@ -1190,8 +1202,9 @@ mod tests {
     }
 
     /// Random pairs of primitives, many of them within a few millimetres of
-    /// each other: whenever a separation proof says "apart", `parry3d`
-    /// measures a gap of nearly [`SEPARATION_MARGIN`] or more.
+    /// each other: whenever a separation proof says "apart", `parry3d`'s
+    /// intersection test says so too, and its distance query measures a gap
+    /// of nearly [`SEPARATION_MARGIN`] or more.
     #[test]
     fn a_separation_proof_implies_a_measured_gap() {
         let mut rng = SplitMix64::new(77);
@@ -1256,6 +1269,13 @@ mod tests {
             close += usize::from(gap < 0.005);
             if proved_apart(&a.prim, &b.prim) {
                 proved += 1;
+                // What the fast path relies on: the exact test agrees.
+                assert!(
+                    !hits(&a.pose32, a.shape.as_ref(), &b.pose32, b.shape.as_ref()),
+                    "proved apart, but parry3d reports contact: {:?} / {:?}",
+                    a.prim,
+                    b.prim
+                );
                 assert!(
                     f64::from(gap) > 0.9 * SEPARATION_MARGIN,
                     "proved apart at a gap of {gap}: {:?} / {:?}",
