@@ -600,6 +600,42 @@ fn shape_of(link: &str, g: &urdf_rs::Geometry) -> Result<(SharedShape, Isometry3
     })
 }
 
+/// `x.sin_cos()` to within about 1e-13 for |x| < 1000 (`std`'s beyond),
+/// at a fraction of the cost: Cody-Waite reduction to [-π/4, π/4] and Taylor
+/// polynomials. It only feeds the separation proofs, whose margin is ten
+/// orders of magnitude wider than its error; the exact test's poses come
+/// from the chain's own forward kinematics.
+#[inline]
+fn fast_sin_cos(x: f64) -> (f64, f64) {
+    // NaN takes the `std` path too.
+    if x.is_nan() || x.abs() >= 1000.0 {
+        return x.sin_cos();
+    }
+    // π/2 split into the nearest f64 and the remainder.
+    const PIO2_LO: f64 = 6.123_233_995_736_766e-17;
+    let k = (x * std::f64::consts::FRAC_2_PI).round();
+    let r = (x - k * std::f64::consts::FRAC_PI_2) - k * PIO2_LO;
+    let r2 = r * r;
+    let s = r
+        * (1.0
+            + r2 * (-1.0 / 6.0
+                + r2 * (1.0 / 120.0
+                    + r2 * (-1.0 / 5040.0
+                        + r2 * (1.0 / 362_880.0
+                            + r2 * (-1.0 / 39_916_800.0 + r2 / 6_227_020_800.0))))));
+    let c = 1.0
+        + r2 * (-0.5
+            + r2 * (1.0 / 24.0
+                + r2 * (-1.0 / 720.0
+                    + r2 * (1.0 / 40_320.0 + r2 * (-1.0 / 3_628_800.0 + r2 / 479_001_600.0)))));
+    match (k as i64).rem_euclid(4) {
+        0 => (s, c),
+        1 => (c, -s),
+        2 => (-s, -c),
+        _ => (-c, s),
+    }
+}
+
 fn rot_of(iso: &Isometry3<f64>) -> Matrix3<f64> {
     iso.rotation.to_rotation_matrix().into_inner()
 }
@@ -884,7 +920,7 @@ impl CollisionModel {
             rot *= j.rot;
             match j.motion {
                 Motion::RevoluteZ => {
-                    let (sn, cs) = v.sin_cos();
+                    let (sn, cs) = fast_sin_cos(v);
                     let (x, y) = (rot.column(0).into_owned(), rot.column(1).into_owned());
                     rot.set_column(0, &(x * cs + y * sn));
                     rot.set_column(1, &(y * cs - x * sn));
@@ -1183,6 +1219,29 @@ mod tests {
     }
 
     #[test]
+    fn fast_sin_cos_matches_std() {
+        let mut rng = SplitMix64::new(31);
+        let mut xs: Vec<f64> = (0..100_000).map(|_| rng.range(-20.0, 20.0)).collect();
+        xs.extend((0..10_000).map(|_| rng.range(-1000.0, 1000.0)));
+        xs.extend((-16..=16).map(|k| f64::from(k) * std::f64::consts::FRAC_PI_4));
+        xs.extend([
+            0.0,
+            -0.0,
+            999.9,
+            -1000.0,
+            1e9,
+            std::f64::consts::TAU,
+            -std::f64::consts::TAU,
+        ]);
+        for x in xs {
+            let (s, c) = fast_sin_cos(x);
+            let (s0, c0) = x.sin_cos();
+            assert!((s - s0).abs() < 1e-12 && (c - c0).abs() < 1e-12, "{x}");
+        }
+        assert!(fast_sin_cos(f64::NAN).0.is_nan());
+    }
+
+    #[test]
     fn the_fast_kinematics_match_the_chain() {
         let (model, _) = ur5e_on_the_tabletop();
         let mut rng = SplitMix64::new(12);
@@ -1194,9 +1253,9 @@ mod tests {
             model.chain.forward_all(&q, &mut frames);
             for (sh, p) in model.shapes.iter().zip(&s.prims) {
                 let exact = sh.frame.map_or(Isometry3::identity(), |f| frames[f]) * sh.local;
-                assert!((exact.translation.vector - p.c).norm() < 1e-12);
+                assert!((exact.translation.vector - p.c).norm() < 1e-11);
                 let axes = describe(sh.shape.as_ref()).3;
-                assert!((rot_of(&exact) * axes - p.rot).norm() < 1e-12);
+                assert!((rot_of(&exact) * axes - p.rot).norm() < 1e-11);
             }
         }
     }
