@@ -4,8 +4,11 @@
 //! from the scene file, as it would from a workcell description on a real
 //! cell. Only the final success check reads simulator ground truth.
 //!
-//! Implemented: pick and place (`tabletop`) and dishwashing
-//! (`dishwashing`). Cat litter is not implemented yet.
+//! Three scenarios: pick and place (`tabletop`), dishwashing
+//! (`dishwashing`) and cat litter (`cat_litter`).
+
+mod cat_litter;
+pub use cat_litter::cat_litter;
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -104,6 +107,7 @@ pub fn ur5e_context<R: RobotInterface>(
         speed: 0.6,
         rate_hz: 125.0,
         snapshots: Vec::new(),
+        tool: Isometry3::identity(),
     })
 }
 

@@ -48,7 +48,18 @@
 //! Domain randomization: with a seed, each object's pose is shifted within
 //! `xy` (±m) and turned within `yaw` (±rad), its mass and friction drawn
 //! from their ranges, and its colour shifted by up to `color` per channel.
-//! The same seed gives the same scene.
+//! The same seed gives the same scene. A drawn pose whose footprint would
+//! overlap an object already placed is drawn again (up to 50 times), so
+//! randomized objects never start inside each other.
+//!
+//! Litter: a `litter_box` fixture's bed of litter is *granular*. Objects
+//! rest on it, but an object marked `digs = true` (a litter scoop) passes
+//! through it, as a scoop goes through loose litter whose granules flow
+//! around it and through its slots. The granules themselves are not
+//! simulated (thousands of loose bodies are too slow for rapier), so the bed
+//! offers a digging tool no resistance; everything else about the scoop
+//! (its walls, the box's walls and floor, the clumps it lifts) is ordinary
+//! contact with friction.
 
 use std::collections::HashSet;
 use std::path::{Path, PathBuf};
@@ -135,6 +146,12 @@ fn default_wall() -> f64 {
 pub type FixturePart = ([f64; 3], [f64; 3], [u8; 3]);
 
 impl FixtureSpec {
+    /// Whether part `index` of [`parts`](Self::parts) is granular (a litter
+    /// bed, which digging tools pass through): the last part of a litter box.
+    pub fn is_granular_part(&self, index: usize) -> bool {
+        self.kind == FixtureKind::LitterBox && index + 1 == self.parts().0.len()
+    }
+
     /// The boxes the fixture is made of (in its own frame), and the region
     /// (min, max corners) where an object counts as in or on it.
     pub fn parts(
@@ -175,8 +192,10 @@ impl FixtureSpec {
                         c,
                     ));
                 }
+                // From just below the top: an object whose origin is its
+                // base (a scoop standing on it) sinks in by a contact margin.
                 (
-                    nalgebra::Point3::new(-sx / 2.0, -sy / 2.0, 0.0),
+                    nalgebra::Point3::new(-sx / 2.0, -sy / 2.0, -0.01),
                     nalgebra::Point3::new(sx / 2.0, sy / 2.0, 0.3),
                 )
             }
@@ -325,6 +344,9 @@ pub struct ObjectSpec {
     /// Seeded variation.
     #[serde(default)]
     pub randomize: RandomizeSpec,
+    /// A digging tool (a litter scoop): passes through granular beds.
+    #[serde(default)]
+    pub digs: bool,
 }
 
 fn default_friction() -> f64 {

@@ -127,6 +127,9 @@ pub struct SimWorld {
     pub(crate) physics: PhysicsWorld,
     pub(crate) arm: ArmParts,
     pub(crate) objects: Vec<SimObject>,
+    /// Where each object was placed and its footprint radius (for
+    /// randomization without overlaps).
+    footprints: Vec<(Vector3<f64>, f64)>,
     pub(crate) fixtures: Vec<SimFixture>,
     pub(crate) visuals: HashMap<ColliderHandle, Visual>,
     pub(crate) cameras: Vec<CameraSpec>,
@@ -147,6 +150,7 @@ pub struct SimWorld {
     /// Finger set-point (per finger, m) and force cap (N).
     pub(crate) finger_target: f64,
     pub(crate) finger_force: f64,
+
 }
 
 impl std::fmt::Debug for SimWorld {
@@ -180,12 +184,13 @@ impl SimWorld {
         // through a full-speed turn (tests/grasp.rs); each substep rebuilds
         // the arm's mass matrix, the largest cost of a step.
         params.num_solver_iterations = 3;
-        params.contact_softness = SpringCoefficients::new(60.0, 5.0);
+        params.contact_softness = SpringCoefficients::new(200.0, 5.0);
         let arm = load_arm(&mut physics, model, &scene.arm_urdf, &scene.arm_base)?;
         let mut world = Self {
             physics,
             arm,
             objects: Vec::new(),
+            footprints: Vec::new(),
             fixtures: Vec::new(),
             visuals: HashMap::new(),
             cameras: scene.cameras.clone(),
@@ -314,7 +319,7 @@ impl SimWorld {
                 // Stiff position servo with the force capped at the commanded grip force.
                 l.joint
                     .data
-                    .set_motor(j.axis, self.finger_target as f32, 0.0, 20_000.0, 400.0)
+                    .set_motor(j.axis, self.finger_target as f32, 0.0, FINGER_STIFFNESS, 400.0)
                     .set_motor_max_force(j.axis, (self.finger_force as f32).min(j.max_effort));
             }
         }
@@ -354,6 +359,27 @@ impl SimWorld {
     }
 
     /// Measured finger positions (m each) and velocities.
+    /// How far past closed a closing gripper's servo aims, so that on
+    /// anything it holds, however wide, it pushes with the full `force`
+    /// (the servo's pull, stiffness times error, then exceeds the force and
+    /// is capped at it). Aiming at closed instead, a 15 mm handle would be
+    /// held with the few newtons of the servo's remaining error.
+    pub(crate) fn squeeze_depth(&self, force: f64) -> f64 {
+        let mass = self
+            .arm
+            .fingers
+            .iter()
+            .filter_map(|j| {
+                let (mb, link) = self.physics.multibody_joints.get(j.handle)?;
+                let body = mb.link(link)?.rigid_body_handle();
+                self.physics.bodies.get(body).map(|b| b.mass() as f64)
+            })
+            .fold(0.0, f64::max);
+        // The servo is acceleration based: its force is mass times gain.
+        1.5 * force / (f64::from(FINGER_STIFFNESS) * mass.max(0.01))
+    }
+
+    /// The fingers' positions and velocities.
     pub fn finger_state(&self) -> (Vec<f64>, Vec<f64>) {
         self.arm
             .fingers
@@ -549,7 +575,12 @@ impl SimWorld {
         let body = self
             .physics
             .insert_body(RigidBodyBuilder::fixed().pose(to_pose(&f.pose.isometry())));
-        for (centre, size, color) in parts {
+        for (k, (centre, size, color)) in parts.into_iter().enumerate() {
+            let groups = if f.is_granular_part(k) {
+                InteractionGroups::new(GRANULAR, Group::ALL, InteractionTestMode::And)
+            } else {
+                InteractionGroups::default()
+            };
             let col = ColliderBuilder::cuboid(
                 (size[0] / 2.0) as f32,
                 (size[1] / 2.0) as f32,
@@ -560,7 +591,8 @@ impl SimWorld {
                 centre[1] as f32,
                 centre[2] as f32,
             ))
-            .friction(0.7);
+            .friction(0.7)
+            .collision_groups(groups);
             let h = self.physics.insert_collider(col, Some(body));
             self.visuals.insert(
                 h,
@@ -589,19 +621,27 @@ impl SimWorld {
         let mut mass = o.mass;
         let mut friction = o.friction;
         let mut color = o.color;
+        let radius = footprint_radius(&o.shape);
         if let Some(rng) = rng {
             let r = &o.randomize;
-            let dx = rng.symmetric(r.xy);
-            let dy = rng.symmetric(r.xy);
-            let yaw = rng.symmetric(r.yaw);
-            pose = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    pose.translation.x + dx,
-                    pose.translation.y + dy,
-                    pose.translation.z,
-                ),
-                nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * pose.rotation,
-            );
+            let nominal = pose;
+            for _ in 0..50 {
+                let dx = rng.symmetric(r.xy);
+                let dy = rng.symmetric(r.xy);
+                let yaw = rng.symmetric(r.yaw);
+                pose = Isometry3::from_parts(
+                    nalgebra::Translation3::new(
+                        nominal.translation.x + dx,
+                        nominal.translation.y + dy,
+                        nominal.translation.z,
+                    ),
+                    nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+                        * nominal.rotation,
+                );
+                if !self.overlaps_placed(&pose, radius) {
+                    break;
+                }
+            }
             if let Some([lo, hi]) = r.mass {
                 mass = rng.range(lo, hi);
             }
@@ -662,10 +702,16 @@ impl SimWorld {
                 .ccd_enabled(true)
                 .angular_damping(0.2),
         );
+        let groups = if o.digs {
+            InteractionGroups::new(Group::GROUP_1, !GRANULAR, InteractionTestMode::And)
+        } else {
+            InteractionGroups::default()
+        };
         let col = self.physics.insert_collider(
             ColliderBuilder::new(shape)
                 .mass(mass as f32)
-                .friction(friction as f32),
+                .friction(friction as f32)
+                .collision_groups(groups),
             Some(body),
         );
         self.visuals.insert(
@@ -675,6 +721,7 @@ impl SimWorld {
                 segmentation_id: id,
             },
         );
+        self.footprints.push((pose.translation.vector, radius));
         self.objects.push(SimObject {
             name: o.name.clone(),
             class: o.class.clone().unwrap_or_else(|| o.name.clone()),
@@ -685,6 +732,43 @@ impl SimWorld {
             friction,
         });
         Ok(())
+    }
+}
+
+/// The finger servo's stiffness, 1/s² (an acceleration-based motor).
+const FINGER_STIFFNESS: f32 = 20_000.0;
+
+/// The collision group of granular beds (litter), which digging tools pass
+/// through.
+const GRANULAR: Group = Group::GROUP_2;
+
+/// The radius of a circle about the object's origin that holds its
+/// footprint on the table (x-y), m.
+fn footprint_radius(shape: &ShapeSpec) -> f64 {
+    match shape {
+        ShapeSpec::Box(s) => 0.5 * s[0].hypot(s[1]),
+        ShapeSpec::Sphere(r) => *r,
+        ShapeSpec::Cylinder(c) => c.radius.max(c.height / 2.0),
+        ShapeSpec::Bowl(b) => b.radius,
+        ShapeSpec::Boxes(parts) => parts
+            .iter()
+            .map(|p| {
+                let c = p.pose.xyz;
+                c[0].hypot(c[1]) + 0.5 * p.size.iter().map(|v| v * v).sum::<f64>().sqrt()
+            })
+            .fold(0.0, f64::max),
+        ShapeSpec::Mesh(_) => 0.0,
+    }
+}
+
+impl SimWorld {
+    /// Whether a footprint of `radius` at `pose` would overlap an object
+    /// already placed at about the same height.
+    fn overlaps_placed(&self, pose: &Isometry3<f64>, radius: f64) -> bool {
+        let p = pose.translation.vector;
+        self.footprints.iter().any(|(q, r)| {
+            (p.xy() - q.xy()).norm() < radius + r + 0.005 && (p.z - q.z).abs() < radius + r
+        })
     }
 }
 

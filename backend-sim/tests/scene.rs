@@ -172,3 +172,56 @@ pose = { xyz = [0.5, 0.3, 0.001] }
     let err = SimRobot::from_scene(scene, &SimConfig::default()).unwrap_err();
     assert!(err.to_string().contains("nope.obj"), "{err}");
 }
+
+#[test]
+fn the_scoop_digs_through_the_litter_bed_and_the_clumps_rest_on_it() {
+    let r = SimRobot::with_scene("cat_litter").unwrap();
+    let bed_top = 0.05; // box floor 0.01 + bed 0.04, scene file
+    {
+        let mut w = r.world();
+        // The scoop, put down with its blade 3 cm into the bed, beside no clump.
+        let inside = nalgebra::Isometry3::translation(0.55, -0.215, bed_top - 0.03);
+        assert!(w.set_object_pose("scoop", &inside));
+    }
+    r.step_for(std::time::Duration::from_millis(300));
+    let w = r.world();
+    let z = w.object_pose("scoop").unwrap().translation.z;
+    // It sinks on through the bed to the box's floor (0.01), not pushed up.
+    assert!(z < bed_top - 0.03, "the scoop was pushed out of the bed: z = {z}");
+    assert!(z > 0.005, "the scoop went through the box's floor: z = {z}");
+    for o in w.objects().iter().filter(|o| o.class == "clump") {
+        let cz = w.object_pose(&o.name).unwrap().translation.z;
+        assert!(
+            (cz - (bed_top + 0.009)).abs() < 0.003,
+            "{} does not rest on the bed: z = {cz}",
+            o.name
+        );
+    }
+}
+
+#[test]
+fn randomized_objects_never_start_inside_each_other() {
+    for seed in 0..20 {
+        let r = SimRobot::from_scene(
+            SceneSpec::load("cat_litter").unwrap(),
+            &SimConfig {
+                seed: Some(seed),
+                ..SimConfig::default()
+            },
+        )
+        .unwrap();
+        let w = r.world();
+        let clumps: Vec<_> = w
+            .objects()
+            .iter()
+            .filter(|o| o.class == "clump")
+            .map(|o| w.object_pose(&o.name).unwrap().translation.vector)
+            .collect();
+        for (i, a) in clumps.iter().enumerate() {
+            for b in &clumps[i + 1..] {
+                // Two 2.6 cm clumps' footprints (radius ~1.7 cm) apart.
+                assert!((a - b).xy().norm() > 0.034, "seed {seed}: {a:?} {b:?}");
+            }
+        }
+    }
+}

@@ -15,7 +15,7 @@
 //! | [`Release`] | opens the gripper |
 //! | [`Retreat`] | moves straight up from wherever the gripper is |
 //! | [`Wash`] | strokes and turns the held object over the sink |
-//! | [`Scoop`] | follows a path of gripper poses (relative to a named pose) |
+//! | [`Scoop`] | follows a path of tool poses (relative to a named pose) |
 
 use std::collections::HashMap;
 use std::f64::consts::PI;
@@ -62,6 +62,9 @@ pub struct ArmContext<R: RobotInterface> {
     pub rate_hz: f64,
     /// Camera frames kept at key moments (name, frame), for reports.
     pub snapshots: Vec<(String, CameraFrame)>,
+    /// The held tool's frame relative to the TCP (identity: no tool). Tool
+    /// paths ([`Scoop`]) are given in this frame.
+    pub tool: Isometry3<f64>,
 }
 
 impl<R: RobotInterface> HasRobot for ArmContext<R> {
@@ -196,6 +199,17 @@ impl<R: RobotInterface> ArmContext<R> {
     /// The TCP's current pose.
     pub async fn tcp(&self) -> Result<Isometry3<f64>, SkillError> {
         Ok(self.chain.forward(&self.q().await?))
+    }
+
+    /// The TCP pose that puts the held [`tool`](Self::tool) frame at
+    /// `tool_pose`.
+    pub fn tcp_for_tool(&self, tool_pose: &Isometry3<f64>) -> Isometry3<f64> {
+        tool_pose * self.tool.inverse()
+    }
+
+    /// The held tool's current pose (the TCP's, with no tool).
+    pub async fn tool_pose(&self) -> Result<Isometry3<f64>, SkillError> {
+        Ok(self.tcp().await? * self.tool)
     }
 
     fn target(&self) -> Result<&Detection, SkillError> {
@@ -486,11 +500,14 @@ impl<R: RobotInterface> Skill<ArmContext<R>> for Wash {
     }
 }
 
-/// Follows TCP waypoints given relative to a named pose (a scooping path).
+/// Follows a path of poses of the held tool (the [`ArmContext::tool`]
+/// frame; the TCP with no tool), given relative to a named pose: a scooping
+/// path. The first waypoint is reached with a planned motion, the rest in
+/// straight lines.
 pub struct Scoop {
     /// The named pose the path is relative to.
     pub origin: String,
-    /// Waypoints in that pose's frame.
+    /// Tool waypoints in that pose's frame.
     pub path: Vec<Isometry3<f64>>,
 }
 
@@ -504,9 +521,10 @@ impl<R: RobotInterface> Skill<ArmContext<R>> for Scoop {
         let Some(first) = self.path.first() else {
             return Err(SkillError::fatal("the scoop path is empty"));
         };
-        ctx.move_to_pose(&(origin * first)).await?;
+        ctx.move_to_pose(&ctx.tcp_for_tool(&(origin * first)))
+            .await?;
         for w in &self.path[1..] {
-            ctx.move_linear(&(origin * w)).await?;
+            ctx.move_linear(&ctx.tcp_for_tool(&(origin * w))).await?;
         }
         Ok(())
     }

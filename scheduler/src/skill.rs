@@ -159,6 +159,20 @@ impl SkillError {
         }
     }
 
+    /// Prefixes a failure's reason with what was being done (`"tipping the
+    /// scoop: ..."`); a robot error is left as it is.
+    pub fn context(self, doing: &str) -> Self {
+        match self {
+            SkillError::Failed { reason } => SkillError::Failed {
+                reason: format!("{doing}: {reason}"),
+            },
+            SkillError::Fatal { reason } => SkillError::Fatal {
+                reason: format!("{doing}: {reason}"),
+            },
+            other => other,
+        }
+    }
+
     /// Whether this is an emergency stop: [`SkillError::EmergencyStopped`] or
     /// a [`RobotError`] of kind [`ErrorKind::EmergencyStopped`].
     pub fn is_emergency_stop(&self) -> bool {

@@ -1,0 +1,610 @@
+//! The cat litter scenario: pick up the scoop, find the clumps by colour,
+//! scoop each out of the litter box, dump it in the bin, put the scoop back.
+//!
+//! The robot side knows the workcell (where the box, its bed of litter and
+//! the bin are, from the scene file, as a real cell has a layout) and the
+//! scoop's shape (a tool description, as a real cell has for its tools).
+//! The scoop's pose and the clumps come from the camera only.
+
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
+use perception::{Detection, Detector, ObjectClass};
+use robot_interface::safety::SafetyBuilder;
+use robot_interface::{GripperCommand, Result, RobotError, RobotInterface};
+use scheduler::arm::{ArmContext, CheckHolding, Locate, Release, Retreat, Sequence, down, home};
+use scheduler::{RetryPolicy, Skill, SkillError, Step, Task, Transition};
+
+use super::{ScenarioRun, run_and_judge, ur5e_context};
+use crate::sim::scene::{FixtureSpec, SceneSpec};
+use crate::sim::{SimConfig, SimRobot};
+
+/// The scoop, as the tool description gives it (assets/scenes/cat_litter.toml).
+/// Its tool frame is the centre of the blade's top face, x toward the open
+/// front, z up.
+mod scoop {
+    /// Height of the post's top above the scoop's base, m.
+    pub const POST_TOP: f64 = 0.14;
+    /// Where the fingers hold the post: this far below its top, m.
+    pub const GRIP_BELOW_TOP: f64 = 0.025;
+    /// The post's axis is this far behind the blade's centre, m.
+    pub const POST_BEHIND: f64 = 0.05;
+    /// Height of the blade's top face above the base, m.
+    pub const FLOOR_TOP: f64 = 0.006;
+    /// Half the blade's length and width, m.
+    pub const HALF: f64 = 0.04;
+    /// The scoop's extent behind the blade's centre (the post's back), m.
+    pub const BACK: f64 = 0.06;
+}
+
+/// How deep the blade's top face goes under the litter's surface to pass
+/// under a clump (the walls, 2 cm, stay 8 mm under it), m.
+const DIG: f64 = 0.028;
+/// Height of the blade's top face above the litter when moving over it, m.
+const HOVER: f64 = 0.10;
+/// Height of the blade's top face above the table when carrying, m.
+const CARRY_Z: f64 = 0.25;
+/// How far behind a clump the blade goes into the litter, m (its front
+/// edge then clears a 2.6 cm clump by 7 mm).
+const RUN_UP: f64 = 0.065;
+/// Height of the blade's top face above the table when tipping it over the
+/// bin: tipped, the gripper and the wrist come down beside it, and must
+/// stay over the bin's walls, m.
+const DUMP_Z: f64 = 0.34;
+/// How far the scoop is tipped forward to empty it, rad (past upright, so
+/// whatever it holds slides out whatever the friction).
+const TIP: f64 = 1.8;
+/// Gripping force on the scoop's post, N.
+const GRIP: f64 = 40.0;
+
+type Arm<R> = ArmContext<R>;
+
+fn yaw_pose(p: Point3<f64>, yaw: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::from(p.coords),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+    )
+}
+
+fn wrap(a: f64) -> f64 {
+    (a + PI).rem_euclid(2.0 * PI) - PI
+}
+
+/// The scoop's pose from its detection's points: the post (its highest
+/// part) gives where to hold it, the blade's square outline its yaw, and
+/// the side the blade lies on which way it points. Returns the post's axis
+/// (x, y), the post's top height and the yaw of the blade's front.
+fn scoop_from_points(points: &[Point3<f64>]) -> std::result::Result<(Point2<f64>, f64, f64), String> {
+    if points.len() < 30 {
+        return Err(format!(
+            "the scoop's detection has {} points with depth; expected at least 30",
+            points.len()
+        ));
+    }
+    let mut zs: Vec<f64> = points.iter().map(|p| p.z).collect();
+    zs.sort_by(f64::total_cmp);
+    let top = zs[zs.len() * 98 / 100];
+    let base = zs[zs.len() * 2 / 100];
+    let mean = |sel: &mut dyn Iterator<Item = &Point3<f64>>| {
+        let (mut s, mut n) = (Vector2::zeros(), 0usize);
+        for p in sel {
+            s += p.xy().coords;
+            n += 1;
+        }
+        (n > 0).then(|| Point2::from(s / n as f64))
+    };
+    let post = mean(&mut points.iter().filter(|p| p.z > top - 0.004))
+        .ok_or("the scoop's post is not in view")?;
+    let low: Vec<Vector2<f64>> = points
+        .iter()
+        .filter(|p| p.z < base + 0.03)
+        .map(|p| p.xy().coords)
+        .collect();
+    let blade =
+        mean(&mut points.iter().filter(|p| p.z < base + 0.03)).ok_or("the scoop's blade is not in view")?;
+    // The blade's square outline: the rotation with the smallest bounding
+    // box, to a degree, gives its yaw modulo a quarter turn.
+    let mut best = (f64::INFINITY, 0.0);
+    for k in 0..90 {
+        let a = (k as f64).to_radians();
+        let (c, s) = (a.cos(), a.sin());
+        let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+        for v in &low {
+            let r = Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y);
+            lo = lo.inf(&r);
+            hi = hi.sup(&r);
+        }
+        let area = (hi - lo).product();
+        if area < best.0 {
+            best = (area, a);
+        }
+    }
+    let towards = (blade - post).y.atan2((blade - post).x);
+    let yaw = (0..4)
+        .map(|k| best.1 + k as f64 * PI / 2.0)
+        .min_by(|a, b| wrap(a - towards).abs().total_cmp(&wrap(b - towards).abs()))
+        .unwrap_or(towards);
+    Ok((post, top, wrap(yaw)))
+}
+
+/// Picks up the located scoop by its post, and records the scoop's frame
+/// relative to the TCP ([`ArmContext::tool`]) and where it stood
+/// (the named pose `scoop rest`, a tool pose).
+struct PickUpScoop;
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for PickUpScoop {
+    fn name(&self) -> String {
+        "PickUpScoop".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        let d = ctx
+            .target
+            .clone()
+            .ok_or_else(|| SkillError::fatal("no scoop has been located: run Locate first"))?;
+        let (post, top, yaw) = scoop_from_points(&d.points).map_err(SkillError::failed)?;
+        eprintln!("DEBUG scoop post {post:?} top {top} yaw {yaw}");
+        // Fingers close along the gripper's y: on the post's sides (closing
+        // on its front and back, the first finger to touch tips the tall,
+        // light scoop over). Of the two equivalent yaws, the one nearer zero.
+        let grip_yaw = if wrap(yaw).abs() <= PI / 2.0 {
+            wrap(yaw)
+        } else {
+            wrap(yaw + PI)
+        };
+        let grip = down(
+            Point3::new(post.x, post.y, top - scoop::GRIP_BELOW_TOP),
+            grip_yaw,
+        );
+        ctx.robot.control_gripper(GripperCommand::Open).await?;
+        ctx.move_to_pose(&(Translation3::new(0.0, 0.0, 0.10) * grip))
+            .await?;
+        ctx.move_linear(&grip).await?;
+        let g = ctx
+            .robot
+            .control_gripper(GripperCommand::Close { force: GRIP })
+            .await?;
+        if !g.holding {
+            return Err(SkillError::failed(format!(
+                "the gripper closed to {:.1} mm on the scoop's post and holds nothing",
+                g.width * 1000.0
+            )));
+        }
+        // The fingers centre the square post and square it up with the
+        // gripper, so the scoop now sits exactly in the gripper's axes.
+        let tcp = ctx.tcp().await?;
+        let front = if wrap(grip_yaw - yaw).abs() < PI / 2.0 {
+            grip_yaw
+        } else {
+            grip_yaw + PI
+        };
+        let u = Vector3::new(front.cos(), front.sin(), 0.0);
+        let base_z = tcp.translation.z + scoop::GRIP_BELOW_TOP - scoop::POST_TOP;
+        let centre = Point3::new(tcp.translation.x, tcp.translation.y, base_z + scoop::FLOOR_TOP)
+            + u * scoop::POST_BEHIND;
+        let tool_world = yaw_pose(centre, front);
+        ctx.tool = tcp.inverse() * tool_world;
+        ctx.named_poses.insert("scoop rest".into(), tool_world);
+        ctx.move_linear(&(Translation3::new(0.0, 0.0, 0.12) * tcp))
+            .await?;
+        ctx.ensure_holding(GRIP, "the scoop slipped out of the gripper")
+            .await
+    }
+}
+
+/// Moves the held tool to a named tool pose (planned).
+struct MoveTool(&'static str);
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for MoveTool {
+    fn name(&self) -> String {
+        format!("MoveTool({})", self.0)
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        let pose = ctx.named_pose(self.0)?;
+        ctx.move_to_pose(&ctx.tcp_for_tool(&pose)).await
+    }
+}
+
+/// Raises the held tool straight up to the carrying height.
+struct RaiseTool;
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for RaiseTool {
+    fn name(&self) -> String {
+        "RaiseTool".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        let now = ctx.tool_pose().await?;
+        if now.translation.z >= CARRY_Z - 1e-3 {
+            return Ok(());
+        }
+        let mut up = now;
+        up.translation.z = CARRY_Z;
+        ctx.move_linear(&ctx.tcp_for_tool(&up)).await
+    }
+}
+
+/// The litter box as the workcell describes it: its frame, the inside's
+/// half extents and the height of the litter's surface.
+#[derive(Clone)]
+struct LitterBox {
+    pose: Isometry3<f64>,
+    half: Vector2<f64>,
+    bed_top: f64,
+}
+
+impl LitterBox {
+    fn from_fixture(f: &FixtureSpec) -> Self {
+        let [sx, sy, _] = f.size;
+        let bed = f.bed_depth.unwrap_or(0.04);
+        Self {
+            pose: f.pose.isometry(),
+            half: Vector2::new(sx / 2.0 - f.wall, sy / 2.0 - f.wall),
+            bed_top: f.pose.xyz[2] + f.wall + bed,
+        }
+    }
+
+    /// A point in the box's frame (x, y).
+    fn local(&self, p: Point2<f64>) -> Vector2<f64> {
+        self.pose
+            .inverse_transform_point(&Point3::new(p.x, p.y, self.bed_top))
+            .xy()
+            .coords
+    }
+
+    /// How far inside the walls a point is (negative: outside), m.
+    fn margin(&self, p: Point2<f64>) -> f64 {
+        let l = self.local(p);
+        (self.half.x - l.x.abs()).min(self.half.y - l.y.abs())
+    }
+}
+
+/// The corners of the scoop's footprint with its blade centred at `c`,
+/// facing `u`.
+fn footprint(c: Point2<f64>, u: Vector2<f64>) -> [Point2<f64>; 4] {
+    let v = Vector2::new(-u.y, u.x);
+    [
+        c + u * scoop::HALF + v * scoop::HALF,
+        c + u * scoop::HALF - v * scoop::HALF,
+        c - u * scoop::BACK + v * scoop::HALF,
+        c - u * scoop::BACK - v * scoop::HALF,
+    ]
+}
+
+/// Distance from `p` to the footprint rectangle at `c` facing `u` (0 inside).
+fn distance_to_footprint(p: Point2<f64>, c: Point2<f64>, u: Vector2<f64>) -> f64 {
+    let d = p - c;
+    let along = d.dot(&u);
+    let across = d.perp(&u).abs();
+    let ex = if along > scoop::HALF {
+        along - scoop::HALF
+    } else if along < -scoop::BACK {
+        -scoop::BACK - along
+    } else {
+        0.0
+    };
+    let ey = (across - scoop::HALF).max(0.0);
+    ex.hypot(ey)
+}
+
+/// The best scoop: which clump, and from which direction (the blade goes
+/// into the litter behind the clump and slides under it). A direction is
+/// allowed when the whole scoop stays 8 mm inside the walls and goes into
+/// the litter at least 2.5 cm from every other clump, and when no other
+/// clump lies partly on the blade at the end (it would ride on a wall's
+/// edge). Of those, the one with the most room.
+fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f64)> {
+    let mut best: Option<(f64, Point2<f64>, f64)> = None;
+    for (i, &c) in clumps.iter().enumerate() {
+        if bx.margin(c) < 0.0 {
+            continue;
+        }
+        for k in 0..24 {
+            let yaw = k as f64 * PI / 12.0;
+            let u = Vector2::new(yaw.cos(), yaw.sin());
+            let start = c - u * RUN_UP;
+            let end = c + u * 0.005;
+            let walls = footprint(start, u)
+                .iter()
+                .chain(footprint(end, u).iter())
+                .map(|&p| bx.margin(p))
+                .fold(f64::INFINITY, f64::min);
+            let mut room = walls - 0.008;
+            for (j, &o) in clumps.iter().enumerate() {
+                if j == i {
+                    continue;
+                }
+                room = room.min(distance_to_footprint(o, start, u) - 0.025);
+                let at_end = distance_to_footprint(o, end, u);
+                let fully_on = (o - end).dot(&u).abs() < scoop::HALF - 0.02
+                    && (o - end).perp(&u).abs() < scoop::HALF - 0.02;
+                if !fully_on {
+                    room = room.min(at_end - 0.02);
+                }
+            }
+            if room >= 0.0 && best.is_none_or(|b| room > b.0) {
+                best = Some((room, c, yaw));
+            }
+        }
+    }
+    best.map(|(_, c, yaw)| (c, yaw))
+}
+
+/// Scoops one of the located clumps (the target and the others) out of
+/// the litter: goes into the litter behind it, slides the blade under it,
+/// and lifts it out.
+struct ScoopClump(LitterBox);
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
+    fn name(&self) -> String {
+        "ScoopClump".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        let bx = &self.0;
+        let seen: Vec<Detection> = ctx.target.iter().chain(ctx.others.iter()).cloned().collect();
+        if seen.is_empty() {
+            return Err(SkillError::fatal("no clump has been located: run Locate first"));
+        }
+        let clumps: Vec<Point2<f64>> = seen.iter().map(|d| d.position().xy()).collect();
+        if clumps.iter().all(|&c| bx.margin(c) < 0.0) {
+            return Err(SkillError::fatal(
+                "every clump seen lies outside the litter box; the scoop lifts clumps only out of litter",
+            ));
+        }
+        let (c, yaw) = plan_scoop(bx, &clumps).ok_or_else(|| {
+            SkillError::failed(format!(
+                "none of the {} clumps can be scooped: each lies too near a wall or another clump",
+                clumps.len()
+            ))
+        })?;
+        let u = Vector2::new(yaw.cos(), yaw.sin());
+        let at = |p: Point2<f64>, h: f64| {
+            ctx.tcp_for_tool(&yaw_pose(Point3::new(p.x, p.y, bx.bed_top + h), yaw))
+        };
+        let start = c - u * RUN_UP;
+        let end = c + u * 0.005;
+        ctx.move_to_pose(&at(start, HOVER))
+            .await
+            .map_err(|e| e.context("moving the scoop over the litter"))?;
+        let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
+        eprintln!("DEBUG hover: holding {} width {}", g.holding, g.width);
+        ctx.move_linear(&at(start, -DIG))
+            .await
+            .map_err(|e| e.context("putting the scoop into the litter"))?;
+        ctx.move_linear(&at(end, -DIG))
+            .await
+            .map_err(|e| e.context("sliding the scoop under the clump"))?;
+        for (k, p) in [at(start, HOVER), at(start, -DIG), at(end, -DIG), at(end, HOVER)].iter().enumerate() {
+            let _ = p;
+            let _ = k;
+        }
+        ctx.move_linear(&at(end, HOVER))
+            .await
+            .map_err(|e| e.context("lifting the clump out"))?;
+        let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
+        eprintln!("DEBUG lifted: holding {} width {}", g.holding, g.width);
+        Ok(())
+    }
+}
+
+/// Carries the scoop over the bin, tips it until what it holds slides out,
+/// shakes it, and levels it again.
+struct DumpInBin(Point2<f64>);
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
+    fn name(&self) -> String {
+        "DumpInBin".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        let mut now = ctx.tool_pose().await?;
+        now.translation.z = CARRY_Z;
+        ctx.move_linear(&ctx.tcp_for_tool(&now))
+            .await
+            .map_err(|e| e.context("raising the scoop to carry it"))?;
+        let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
+        eprintln!("DEBUG raised: holding {} width {}", g.holding, g.width);
+        // The open front toward the robot: tipped forward, the post (and
+        // the gripper) swing toward the robot, an easy reach.
+        let b = self.0;
+        let yaw = (-b.y).atan2(-b.x);
+        let over = yaw_pose(Point3::new(b.x, b.y, DUMP_Z), yaw);
+        let tool_tipped = |a: f64| over * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a);
+        // Tip about the grip, not the blade (turning about the blade swings
+        // the gripper round and shakes the scoop loose): the gripper stays
+        // where it is when the blade, tipped right over, is over the bin.
+        let hold = ctx.tcp_for_tool(&tool_tipped(TIP)).translation;
+        let tcp_at = |a: f64| {
+            let t = ctx.tcp_for_tool(&tool_tipped(a));
+            Isometry3::from_parts(hold, t.rotation)
+        };
+        ctx.move_linear(&tcp_at(0.0))
+            .await
+            .map_err(|e| e.context("carrying the scoop over the bin"))?;
+        for a in [TIP / 3.0, 2.0 * TIP / 3.0, TIP, TIP / 2.0, 0.0] {
+            ctx.move_linear(&tcp_at(a)).await.map_err(|e| {
+                e.context(&format!("tipping the scoop to {:.0} degrees", a.to_degrees()))
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// Puts the scoop back where it stood and lets go of it.
+struct ReturnScoop;
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for ReturnScoop {
+    fn name(&self) -> String {
+        "ReturnScoop".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        let rest = ctx.named_pose("scoop rest")?;
+        let above = Translation3::new(0.0, 0.0, 0.10) * rest;
+        ctx.move_to_pose(&ctx.tcp_for_tool(&above)).await?;
+        // Down until it stands (it stops on the table, a little early).
+        let just_above = Translation3::new(0.0, 0.0, 0.003) * rest;
+        let report = ctx.move_linear_report(&ctx.tcp_for_tool(&just_above)).await?;
+        if !report.reached && report.final_error > 0.02 {
+            return Err(SkillError::failed(format!(
+                "lowering the scoop onto its place stopped {:.4} short",
+                report.final_error
+            )));
+        }
+        ctx.robot.control_gripper(GripperCommand::Open).await?;
+        ctx.tool = Isometry3::identity();
+        Ok(())
+    }
+}
+
+/// Runs the cat litter task on the `cat_litter` scene. Success (ground
+/// truth, the scene's rule): at least 90% of the clumps in the bin (with
+/// four, all of them), and every clump in the box or the bin. Run it on a
+/// paused tokio clock.
+///
+/// # Errors
+/// Set-up errors (scene, URDF); task failures are in the returned run.
+pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
+    let scene = SceneSpec::load("cat_litter")?;
+    let sim = SimRobot::from_scene(
+        scene.clone(),
+        &SimConfig {
+            seed,
+            ..SimConfig::default()
+        },
+    )?;
+    {
+        let w = sim.world();
+        let p = w.object_pose("scoop").unwrap();
+        eprintln!("DEBUG truth scoop {:?} yaw {}", p.translation.vector, p.rotation.euler_angles().2);
+    }
+    let robot = SafetyBuilder::new(sim).build();
+    robot.connect().await?;
+    let detector = Detector::new(vec![
+        // Brown, and only moderately saturated: the orange scoop's shaded
+        // faces are as dark, but far more saturated.
+        ObjectClass::new("clump", [15.0, 0.28, 0.08], [55.0, 0.65, 0.62])
+            .with_size(0.012, 0.05)
+            .with_min_area(20),
+        ObjectClass::new("scoop", [10.0, 0.7, 0.3], [40.0, 1.0, 1.0]).with_size(0.04, 0.2),
+    ]);
+    let mut ctx = ur5e_context(robot, &scene, detector)?;
+    let fixture = |name: &str| {
+        scene
+            .fixtures
+            .iter()
+            .find(|f| f.name == name)
+            .cloned()
+            .ok_or_else(|| RobotError::config("cat_litter scene", format!("no fixture `{name}`")))
+    };
+    let litter = LitterBox::from_fixture(&fixture("litter_box")?);
+    let bin = fixture("bin")?;
+    // Clumps already in the bin are done.
+    let (lo, hi) = bin.parts().1;
+    let p = bin.pose.isometry();
+    ctx.ignore_regions.push((p * lo, p * hi));
+    // Where the robot looks from: the scoop held back toward the robot's
+    // base, behind the box as the camera sees it, so nothing hides the box.
+    ctx.named_poses
+        .insert("look".into(), yaw_pose(Point3::new(0.20, 0.05, 0.30), PI));
+    let bin_xy = Point2::new(bin.pose.xyz[0], bin.pose.xyz[1]);
+
+    let look = "look for clumps";
+    let regrasp: Arc<dyn Skill<super::Ctx>> = Arc::new(Sequence(
+        "re-approach scoop".into(),
+        vec![
+            Arc::new(Release),
+            Arc::new(Retreat(0.10)),
+            Arc::new(Locate::new("scoop")),
+        ],
+    ));
+    let task = Task::builder("cat_litter")
+        .step(Step::new(home()).named("perceive for scoop"))
+        .step(
+            Step::new(Locate {
+                class: "scoop".into(),
+                snapshot: Some("locate_scoop".into()),
+            })
+            .named("locate scoop")
+            .retry(RetryPolicy::attempts(3)),
+        )
+        .step(
+            Step::new(PickUpScoop)
+                .named("pick up scoop")
+                .retry(RetryPolicy::attempts(3))
+                .recovery_arc(regrasp),
+        )
+        .step(Step::new(MoveTool("look")).named(look))
+        .step(Step::new(CheckHolding(GRIP)).named("check scoop held"))
+        .step(
+            Step::new(Locate {
+                class: "clump".into(),
+                snapshot: Some("locate_clumps".into()),
+            })
+            .named("locate clumps")
+            .retry(RetryPolicy::attempts(2))
+            // None left in the box: the job is done.
+            .on_failure(Transition::goto("return scoop")),
+        )
+        .step(
+            Step::new(ScoopClump(litter))
+                .named("scoop clump")
+                .on_failure(Transition::goto("raise scoop")),
+        )
+        .step(
+            Step::new(DumpInBin(bin_xy))
+                .named("dump in bin")
+                .on_success(Transition::goto(look))
+                .on_failure(Transition::goto("raise scoop")),
+        )
+        .step(
+            Step::new(RaiseTool)
+                .named("raise scoop")
+                .on_success(Transition::goto(look)),
+        )
+        .step(Step::new(ReturnScoop).named("return scoop"))
+        .step(Step::new(Retreat(0.10)).named("retreat from scoop"))
+        .step(Step::new(home()).named("home at the end"))
+        // Four clumps take about 20 steps each way round; bounded at about
+        // three passes for each.
+        .max_step_executions(90)
+        .build()
+        .map_err(|e| RobotError::config("cat_litter task", e.to_string()))?;
+    let rule = scene.success.clone().unwrap_or_default();
+    let min_fraction = rule
+        .get("min_fraction")
+        .and_then(toml::Value::as_float)
+        .unwrap_or(0.9);
+    let verdict = move |world: &crate::sim::SimWorld| {
+        let clumps: Vec<_> = world
+            .objects()
+            .iter()
+            .filter(|o| o.class == "clump")
+            .map(|o| (o.name.clone(), world.object_location(&o.name)))
+            .collect();
+        let in_bin = clumps.iter().filter(|(_, at)| *at == Some("bin")).count();
+        let stray = clumps
+            .iter()
+            .filter(|(_, at)| !matches!(at, Some("bin" | "litter_box")))
+            .count();
+        let ok = !clumps.is_empty()
+            && in_bin as f64 >= min_fraction * clumps.len() as f64
+            && stray == 0;
+        let mut detail: Vec<String> = clumps
+            .iter()
+            .map(|(n, at)| format!("{n} in {}", at.unwrap_or("nothing")))
+            .collect();
+        detail.push(format!("{in_bin}/{} clumps in the bin", clumps.len()));
+        (ok, detail)
+    };
+    Ok(run_and_judge(
+        &mut ctx,
+        &task,
+        std::time::Duration::from_millis(500),
+        verdict,
+    )
+    .await)
+}
