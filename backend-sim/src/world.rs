@@ -183,7 +183,7 @@ impl SimWorld {
         // Three substeps: the least that keeps a 0.2 kg bowl in the grasp
         // through a full-speed turn (tests/grasp.rs); each substep rebuilds
         // the arm's mass matrix, the largest cost of a step.
-        params.num_solver_iterations = 3;
+        params.num_solver_iterations = 6;
         params.contact_softness = SpringCoefficients::new(200.0, 5.0);
         let arm = load_arm(&mut physics, model, &scene.arm_urdf, &scene.arm_base)?;
         let mut world = Self {

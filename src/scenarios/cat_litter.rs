@@ -28,6 +28,11 @@ mod scoop {
     pub const POST_TOP: f64 = 0.14;
     /// Where the fingers hold the post: this far below its top, m.
     pub const GRIP_BELOW_TOP: f64 = 0.025;
+    /// Height of the top of the collar under the grip pocket, m. Held,
+    /// the scoop hangs with the collar on the fingertips.
+    pub const COLLAR_TOP: f64 = 0.098;
+    /// The fingertips are this far below the TCP (the gripper's shape), m.
+    pub const FINGERTIPS: f64 = 0.015;
     /// The post's axis is this far behind the blade's centre, m.
     pub const POST_BEHIND: f64 = 0.05;
     /// Height of the blade's top face above the base, m.
@@ -35,12 +40,13 @@ mod scoop {
     /// Half the blade's length and width, m.
     pub const HALF: f64 = 0.04;
     /// The scoop's extent behind the blade's centre (the post's back), m.
-    pub const BACK: f64 = 0.06;
+    pub const BACK: f64 = 0.07;
 }
 
 /// How deep the blade's top face goes under the litter's surface to pass
-/// under a clump (the walls, 2 cm, stay 8 mm under it), m.
-const DIG: f64 = 0.028;
+/// under a clump (the walls, 1.5 cm, stay 7 mm under it; the blade's
+/// bottom 1.2 cm over the box's floor), m.
+const DIG: f64 = 0.022;
 /// Height of the blade's top face above the litter when moving over it, m.
 const HOVER: f64 = 0.10;
 /// Height of the blade's top face above the table when carrying, m.
@@ -59,6 +65,8 @@ const TIP: f64 = 1.8;
 const GRIP: f64 = 40.0;
 
 type Arm<R> = ArmContext<R>;
+
+fn rel(ctx: &super::Ctx) -> String { let s: &SimRobot = ctx.robot.get_ref().get_ref(); let w = s.world(); let p = w.object_pose("scoop").unwrap(); let g = w.gripper_pose().unwrap(); let r = g.inverse() * p; format!("{:.4?} {:.3?}", r.translation.vector.as_slice(), r.rotation.euler_angles()) }
 
 fn yaw_pose(p: Point3<f64>, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -134,11 +142,11 @@ fn scoop_from_points(points: &[Point3<f64>]) -> std::result::Result<(Point2<f64>
 struct PickUpScoop;
 
 #[scheduler::async_trait]
-impl<R: RobotInterface> Skill<Arm<R>> for PickUpScoop {
+impl Skill<super::Ctx> for PickUpScoop {
     fn name(&self) -> String {
         "PickUpScoop".into()
     }
-    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
         let d = ctx
             .target
             .clone()
@@ -180,11 +188,12 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickUpScoop {
             grip_yaw + PI
         };
         let u = Vector3::new(front.cos(), front.sin(), 0.0);
-        let base_z = tcp.translation.z + scoop::GRIP_BELOW_TOP - scoop::POST_TOP;
+        let base_z = tcp.translation.z - scoop::FINGERTIPS - scoop::COLLAR_TOP;
         let centre = Point3::new(tcp.translation.x, tcp.translation.y, base_z + scoop::FLOOR_TOP)
             + u * scoop::POST_BEHIND;
         let tool_world = yaw_pose(centre, front);
         ctx.tool = tcp.inverse() * tool_world;
+        eprintln!("DEBUG grasped rel {}", rel(ctx));
         ctx.named_poses.insert("scoop rest".into(), tool_world);
         ctx.move_linear(&(Translation3::new(0.0, 0.0, 0.12) * tcp))
             .await?;
@@ -197,13 +206,16 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickUpScoop {
 struct MoveTool(&'static str);
 
 #[scheduler::async_trait]
-impl<R: RobotInterface> Skill<Arm<R>> for MoveTool {
+impl Skill<super::Ctx> for MoveTool {
     fn name(&self) -> String {
         format!("MoveTool({})", self.0)
     }
-    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
         let pose = ctx.named_pose(self.0)?;
-        ctx.move_to_pose(&ctx.tcp_for_tool(&pose)).await
+        eprintln!("DEBUG before look rel {}", rel(ctx));
+        let r = ctx.move_to_pose(&ctx.tcp_for_tool(&pose)).await;
+        eprintln!("DEBUG after look rel {}", rel(ctx));
+        r
     }
 }
 
@@ -211,11 +223,11 @@ impl<R: RobotInterface> Skill<Arm<R>> for MoveTool {
 struct RaiseTool;
 
 #[scheduler::async_trait]
-impl<R: RobotInterface> Skill<Arm<R>> for RaiseTool {
+impl Skill<super::Ctx> for RaiseTool {
     fn name(&self) -> String {
         "RaiseTool".into()
     }
-    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
         let now = ctx.tool_pose().await?;
         if now.translation.z >= CARRY_Z - 1e-3 {
             return Ok(());
@@ -338,11 +350,11 @@ fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f6
 struct ScoopClump(LitterBox);
 
 #[scheduler::async_trait]
-impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
+impl Skill<super::Ctx> for ScoopClump {
     fn name(&self) -> String {
         "ScoopClump".into()
     }
-    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
         let bx = &self.0;
         let seen: Vec<Detection> = ctx.target.iter().chain(ctx.others.iter()).cloned().collect();
         if seen.is_empty() {
@@ -370,7 +382,7 @@ impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
             .await
             .map_err(|e| e.context("moving the scoop over the litter"))?;
         let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
-        eprintln!("DEBUG hover: holding {} width {}", g.holding, g.width);
+        eprintln!("DEBUG hover: holding {} width {} rel {}", g.holding, g.width, rel(ctx));
         ctx.move_linear(&at(start, -DIG))
             .await
             .map_err(|e| e.context("putting the scoop into the litter"))?;
@@ -385,7 +397,7 @@ impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
             .await
             .map_err(|e| e.context("lifting the clump out"))?;
         let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
-        eprintln!("DEBUG lifted: holding {} width {}", g.holding, g.width);
+        eprintln!("DEBUG lifted: holding {} width {} rel {}", g.holding, g.width, rel(ctx));
         Ok(())
     }
 }
@@ -395,39 +407,41 @@ impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
 struct DumpInBin(Point2<f64>);
 
 #[scheduler::async_trait]
-impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
+impl Skill<super::Ctx> for DumpInBin {
     fn name(&self) -> String {
         "DumpInBin".into()
     }
-    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
         let mut now = ctx.tool_pose().await?;
         now.translation.z = CARRY_Z;
         ctx.move_linear(&ctx.tcp_for_tool(&now))
             .await
             .map_err(|e| e.context("raising the scoop to carry it"))?;
         let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
-        eprintln!("DEBUG raised: holding {} width {}", g.holding, g.width);
+        eprintln!("DEBUG raised: holding {} width {} rel {}", g.holding, g.width, rel(ctx));
         // The open front toward the robot: tipped forward, the post (and
         // the gripper) swing toward the robot, an easy reach.
         let b = self.0;
         let yaw = (-b.y).atan2(-b.x);
         let over = yaw_pose(Point3::new(b.x, b.y, DUMP_Z), yaw);
-        let tool_tipped = |a: f64| over * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a);
-        // Tip about the grip, not the blade (turning about the blade swings
-        // the gripper round and shakes the scoop loose): the gripper stays
-        // where it is when the blade, tipped right over, is over the bin.
-        let hold = ctx.tcp_for_tool(&tool_tipped(TIP)).translation;
-        let tcp_at = |a: f64| {
-            let t = ctx.tcp_for_tool(&tool_tipped(a));
-            Isometry3::from_parts(hold, t.rotation)
+        let tipped = |a: f64| {
+            ctx.tcp_for_tool(&(over * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a)))
         };
-        ctx.move_linear(&tcp_at(0.0))
-            .await
-            .map_err(|e| e.context("carrying the scoop over the bin"))?;
+        // A long carry can need a wrist flip a straight line cannot make:
+        // then a planned motion (both ends are high over the table).
+        if let Err(e) = ctx.move_linear(&tipped(0.0)).await {
+            tracing::debug!("straight carry over the bin impossible ({e}); planning it");
+            ctx.move_to_pose(&tipped(0.0))
+                .await
+                .map_err(|e| e.context("carrying the scoop over the bin"))?;
+        }
+        eprintln!("DEBUG over bin rel {}", rel(ctx));
+        // Tipped about the blade, so it stays over the bin all the way.
         for a in [TIP / 3.0, 2.0 * TIP / 3.0, TIP, TIP / 2.0, 0.0] {
-            ctx.move_linear(&tcp_at(a)).await.map_err(|e| {
+            ctx.move_linear(&tipped(a)).await.map_err(|e| {
                 e.context(&format!("tipping the scoop to {:.0} degrees", a.to_degrees()))
             })?;
+            eprintln!("DEBUG tip {a} rel {}", rel(ctx));
         }
         Ok(())
     }
@@ -437,11 +451,11 @@ impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
 struct ReturnScoop;
 
 #[scheduler::async_trait]
-impl<R: RobotInterface> Skill<Arm<R>> for ReturnScoop {
+impl Skill<super::Ctx> for ReturnScoop {
     fn name(&self) -> String {
         "ReturnScoop".into()
     }
-    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
         let rest = ctx.named_pose("scoop rest")?;
         let above = Translation3::new(0.0, 0.0, 0.10) * rest;
         ctx.move_to_pose(&ctx.tcp_for_tool(&above)).await?;
