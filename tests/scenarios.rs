@@ -35,3 +35,16 @@ async fn dishwashing_puts_every_bowl_in_the_rack() {
         .count();
     assert_eq!(washed, 3);
 }
+
+#[tokio::test(start_paused = true)]
+async fn cat_litter_gets_every_clump_into_the_bin() {
+    let run = armkit::scenarios::cat_litter(Some(1)).await.unwrap();
+    assert!(
+        run.success,
+        "{} (report: {:?})",
+        run.detail, run.report.failure
+    );
+    // The scoop was put back where it stood, and let go of.
+    let last: Vec<_> = run.report.steps.iter().rev().take(3).map(|s| s.name.as_str()).collect();
+    assert_eq!(last, ["home at the end", "retreat from scoop", "put scoop away"]);
+}

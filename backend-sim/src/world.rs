@@ -150,7 +150,6 @@ pub struct SimWorld {
     /// Finger set-point (per finger, m) and force cap (N).
     pub(crate) finger_target: f64,
     pub(crate) finger_force: f64,
-
 }
 
 impl std::fmt::Debug for SimWorld {
@@ -183,8 +182,8 @@ impl SimWorld {
         // Three substeps: the least that keeps a 0.2 kg bowl in the grasp
         // through a full-speed turn (tests/grasp.rs); each substep rebuilds
         // the arm's mass matrix, the largest cost of a step.
-        params.num_solver_iterations = 6;
-        params.contact_softness = SpringCoefficients::new(200.0, 5.0);
+        params.num_solver_iterations = 3;
+        params.contact_softness = SpringCoefficients::new(200.0, 20.0);
         let arm = load_arm(&mut physics, model, &scene.arm_urdf, &scene.arm_base)?;
         let mut world = Self {
             physics,
@@ -319,7 +318,13 @@ impl SimWorld {
                 // Stiff position servo with the force capped at the commanded grip force.
                 l.joint
                     .data
-                    .set_motor(j.axis, self.finger_target as f32, 0.0, FINGER_STIFFNESS, 400.0)
+                    .set_motor(
+                        j.axis,
+                        self.finger_target as f32,
+                        0.0,
+                        FINGER_STIFFNESS,
+                        400.0,
+                    )
                     .set_motor_max_force(j.axis, (self.finger_force as f32).min(j.max_effort));
             }
         }
@@ -538,6 +543,49 @@ impl SimWorld {
             })
             .min_by(|a, b| volume(a).total_cmp(&volume(b)))
             .map(|f| f.spec.name.as_str())
+    }
+
+    /// Ground truth: what an object touches now (other objects and
+    /// fixtures by name, `arm` for any arm link), with the contact force, N.
+    pub fn object_contacts(&self, name: &str) -> Vec<(String, f64)> {
+        let Some(o) = self.objects.iter().find(|o| o.name == name) else {
+            return Vec::new();
+        };
+        let Some(body) = self.physics.bodies.get(o.body) else {
+            return Vec::new();
+        };
+        let dt = self.step.as_secs_f64();
+        let mut out = Vec::new();
+        for &c in body.colliders() {
+            for pair in self.physics.contact_pairs_with(c) {
+                if !pair.has_any_active_contact() {
+                    continue;
+                }
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                let who = if self.arm.colliders.contains(&other) {
+                    "arm".to_owned()
+                } else {
+                    let parent = self.physics.colliders.get(other).and_then(|c| c.parent());
+                    self.objects
+                        .iter()
+                        .find(|o| Some(o.body) == parent)
+                        .map(|o| o.name.clone())
+                        .or_else(|| {
+                            self.fixtures
+                                .iter()
+                                .find(|f| Some(f.body) == parent)
+                                .map(|f| f.spec.name.clone())
+                        })
+                        .unwrap_or_else(|| "floor".to_owned())
+                };
+                out.push((who, pair.total_impulse_magnitude() as f64 / dt));
+            }
+        }
+        out
     }
 
     /// The segmentation id of an object or fixture.

@@ -187,7 +187,10 @@ fn the_scoop_digs_through_the_litter_bed_and_the_clumps_rest_on_it() {
     let w = r.world();
     let z = w.object_pose("scoop").unwrap().translation.z;
     // It sinks on through the bed to the box's floor (0.01), not pushed up.
-    assert!(z < bed_top - 0.03, "the scoop was pushed out of the bed: z = {z}");
+    assert!(
+        z < bed_top - 0.03,
+        "the scoop was pushed out of the bed: z = {z}"
+    );
     assert!(z > 0.005, "the scoop went through the box's floor: z = {z}");
     for o in w.objects().iter().filter(|o| o.class == "clump") {
         let cz = w.object_pose(&o.name).unwrap().translation.z;

@@ -9,7 +9,13 @@ use std::future::Future;
 
 use armkit::scenarios::{self, ScenarioRun};
 
-const SEEDS: u64 = 50;
+/// Seeds per scenario: 50, or `ARMKIT_BENCH_SEEDS` for a quicker look.
+fn seeds() -> u64 {
+    std::env::var("ARMKIT_BENCH_SEEDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(50)
+}
 
 fn run<F, Fut>(name: &str, f: F) -> Option<Vec<ScenarioRun>>
 where
@@ -22,7 +28,7 @@ where
         .build()
         .ok()?;
     let mut runs = Vec::new();
-    for seed in 1..=SEEDS {
+    for seed in 1..=seeds() {
         match rt.block_on(f(Some(seed))) {
             Ok(r) => {
                 if !r.success {
@@ -57,9 +63,16 @@ fn main() {
         );
         println!("task.dishwashing.realtime_factor: {:.1} x", sim / wall);
     }
-    eprintln!(
-        "task.cat_litter.success_rate: not measured: the cat litter scenario is not implemented yet"
-    );
+    if let Some(runs) = run("cat_litter", scenarios::cat_litter) {
+        let sim: f64 = runs.iter().map(|r| r.sim_seconds).sum();
+        let wall: f64 = runs.iter().map(|r| r.wall_seconds).sum();
+        println!("task.cat_litter.success_rate: {:.1} %", rate(&runs));
+        println!(
+            "task.cat_litter.sim_seconds: {:.1} s",
+            sim / runs.len() as f64
+        );
+        println!("task.cat_litter.realtime_factor: {:.1} x", sim / wall);
+    }
     if let Some(runs) = run("pick_place", scenarios::pick_place) {
         println!("task.pick_place.success_rate: {:.1} %", rate(&runs));
     }

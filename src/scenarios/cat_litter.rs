@@ -26,13 +26,9 @@ use crate::sim::{SimConfig, SimRobot};
 mod scoop {
     /// Height of the post's top above the scoop's base, m.
     pub const POST_TOP: f64 = 0.14;
-    /// Where the fingers hold the post: this far below its top, m.
-    pub const GRIP_BELOW_TOP: f64 = 0.025;
-    /// Height of the top of the collar under the grip pocket, m. Held,
-    /// the scoop hangs with the collar on the fingertips.
-    pub const COLLAR_TOP: f64 = 0.098;
-    /// The fingertips are this far below the TCP (the gripper's shape), m.
-    pub const FINGERTIPS: f64 = 0.015;
+    /// Where the TCP holds the post: this far below its top (the 5 cm
+    /// pads then cover the pocket, the post's top 6 mm under the palm), m.
+    pub const GRIP_BELOW_TOP: f64 = 0.030;
     /// The post's axis is this far behind the blade's centre, m.
     pub const POST_BEHIND: f64 = 0.05;
     /// Height of the blade's top face above the base, m.
@@ -51,22 +47,29 @@ const DIG: f64 = 0.022;
 const HOVER: f64 = 0.10;
 /// Height of the blade's top face above the table when carrying, m.
 const CARRY_Z: f64 = 0.25;
-/// How far behind a clump the blade goes into the litter, m (its front
-/// edge then clears a 2.6 cm clump by 7 mm).
-const RUN_UP: f64 = 0.065;
+/// How far behind a clump the blade goes into the litter, m: its front
+/// edge 3.5 cm clear of the clump. (Closer, rapier keeps the contact it
+/// predicted between the blade and the clump as the blade went down past it,
+/// and shoves the clump ahead of the blade as it slides; seen at 1.2 cm.)
+const RUN_UP: f64 = 0.09;
 /// Height of the blade's top face above the table when tipping it over the
 /// bin: tipped, the gripper and the wrist come down beside it, and must
 /// stay over the bin's walls, m.
 const DUMP_Z: f64 = 0.34;
-/// How far the scoop is tipped forward to empty it, rad (past upright, so
-/// whatever it holds slides out whatever the friction).
-const TIP: f64 = 1.8;
+/// The blade's centre ends this far past the clump, which then lies near
+/// the back wall, far from the open front, m.
+const END_AHEAD: f64 = 0.02;
+/// The scoop is carried tipped back by this much (front up), rad, so what
+/// it holds rests against its back wall.
+const CARRY_TILT: f64 = 0.25;
+/// How far the scoop is tipped forward to empty it, rad: 63 degrees, past
+/// the angle at which a clump slides on it for any friction in the scene's
+/// range (at most 1.0: 45 degrees).
+const TIP: f64 = 1.1;
 /// Gripping force on the scoop's post, N.
 const GRIP: f64 = 40.0;
 
 type Arm<R> = ArmContext<R>;
-
-fn rel(ctx: &super::Ctx) -> String { let s: &SimRobot = ctx.robot.get_ref().get_ref(); let w = s.world(); let p = w.object_pose("scoop").unwrap(); let g = w.gripper_pose().unwrap(); let r = g.inverse() * p; format!("{:.4?} {:.3?}", r.translation.vector.as_slice(), r.rotation.euler_angles()) }
 
 fn yaw_pose(p: Point3<f64>, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -83,7 +86,9 @@ fn wrap(a: f64) -> f64 {
 /// part) gives where to hold it, the blade's square outline its yaw, and
 /// the side the blade lies on which way it points. Returns the post's axis
 /// (x, y), the post's top height and the yaw of the blade's front.
-fn scoop_from_points(points: &[Point3<f64>]) -> std::result::Result<(Point2<f64>, f64, f64), String> {
+fn scoop_from_points(
+    points: &[Point3<f64>],
+) -> std::result::Result<(Point2<f64>, f64, f64), String> {
     if points.len() < 30 {
         return Err(format!(
             "the scoop's detection has {} points with depth; expected at least 30",
@@ -109,15 +114,18 @@ fn scoop_from_points(points: &[Point3<f64>]) -> std::result::Result<(Point2<f64>
         .filter(|p| p.z < base + 0.03)
         .map(|p| p.xy().coords)
         .collect();
-    let blade =
-        mean(&mut points.iter().filter(|p| p.z < base + 0.03)).ok_or("the scoop's blade is not in view")?;
+    let blade = mean(&mut points.iter().filter(|p| p.z < base + 0.03))
+        .ok_or("the scoop's blade is not in view")?;
     // The blade's square outline: the rotation with the smallest bounding
     // box, to a degree, gives its yaw modulo a quarter turn.
     let mut best = (f64::INFINITY, 0.0);
     for k in 0..90 {
         let a = (k as f64).to_radians();
         let (c, s) = (a.cos(), a.sin());
-        let (mut lo, mut hi) = (Vector2::repeat(f64::INFINITY), Vector2::repeat(f64::NEG_INFINITY));
+        let (mut lo, mut hi) = (
+            Vector2::repeat(f64::INFINITY),
+            Vector2::repeat(f64::NEG_INFINITY),
+        );
         for v in &low {
             let r = Vector2::new(c * v.x + s * v.y, -s * v.x + c * v.y);
             lo = lo.inf(&r);
@@ -142,17 +150,16 @@ fn scoop_from_points(points: &[Point3<f64>]) -> std::result::Result<(Point2<f64>
 struct PickUpScoop;
 
 #[scheduler::async_trait]
-impl Skill<super::Ctx> for PickUpScoop {
+impl<R: RobotInterface> Skill<Arm<R>> for PickUpScoop {
     fn name(&self) -> String {
         "PickUpScoop".into()
     }
-    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
         let d = ctx
             .target
             .clone()
             .ok_or_else(|| SkillError::fatal("no scoop has been located: run Locate first"))?;
         let (post, top, yaw) = scoop_from_points(&d.points).map_err(SkillError::failed)?;
-        eprintln!("DEBUG scoop post {post:?} top {top} yaw {yaw}");
         // Fingers close along the gripper's y: on the post's sides (closing
         // on its front and back, the first finger to touch tips the tall,
         // light scoop over). Of the two equivalent yaws, the one nearer zero.
@@ -188,12 +195,14 @@ impl Skill<super::Ctx> for PickUpScoop {
             grip_yaw + PI
         };
         let u = Vector3::new(front.cos(), front.sin(), 0.0);
-        let base_z = tcp.translation.z - scoop::FINGERTIPS - scoop::COLLAR_TOP;
-        let centre = Point3::new(tcp.translation.x, tcp.translation.y, base_z + scoop::FLOOR_TOP)
-            + u * scoop::POST_BEHIND;
+        let base_z = tcp.translation.z + scoop::GRIP_BELOW_TOP - scoop::POST_TOP;
+        let centre = Point3::new(
+            tcp.translation.x,
+            tcp.translation.y,
+            base_z + scoop::FLOOR_TOP,
+        ) + u * scoop::POST_BEHIND;
         let tool_world = yaw_pose(centre, front);
         ctx.tool = tcp.inverse() * tool_world;
-        eprintln!("DEBUG grasped rel {}", rel(ctx));
         ctx.named_poses.insert("scoop rest".into(), tool_world);
         ctx.move_linear(&(Translation3::new(0.0, 0.0, 0.12) * tcp))
             .await?;
@@ -206,16 +215,13 @@ impl Skill<super::Ctx> for PickUpScoop {
 struct MoveTool(&'static str);
 
 #[scheduler::async_trait]
-impl Skill<super::Ctx> for MoveTool {
+impl<R: RobotInterface> Skill<Arm<R>> for MoveTool {
     fn name(&self) -> String {
         format!("MoveTool({})", self.0)
     }
-    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
         let pose = ctx.named_pose(self.0)?;
-        eprintln!("DEBUG before look rel {}", rel(ctx));
-        let r = ctx.move_to_pose(&ctx.tcp_for_tool(&pose)).await;
-        eprintln!("DEBUG after look rel {}", rel(ctx));
-        r
+        ctx.move_to_pose(&ctx.tcp_for_tool(&pose)).await
     }
 }
 
@@ -223,11 +229,11 @@ impl Skill<super::Ctx> for MoveTool {
 struct RaiseTool;
 
 #[scheduler::async_trait]
-impl Skill<super::Ctx> for RaiseTool {
+impl<R: RobotInterface> Skill<Arm<R>> for RaiseTool {
     fn name(&self) -> String {
         "RaiseTool".into()
     }
-    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
         let now = ctx.tool_pose().await?;
         if now.translation.z >= CARRY_Z - 1e-3 {
             return Ok(());
@@ -317,7 +323,7 @@ fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f6
             let yaw = k as f64 * PI / 12.0;
             let u = Vector2::new(yaw.cos(), yaw.sin());
             let start = c - u * RUN_UP;
-            let end = c + u * 0.005;
+            let end = c + u * END_AHEAD;
             let walls = footprint(start, u)
                 .iter()
                 .chain(footprint(end, u).iter())
@@ -350,15 +356,22 @@ fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f6
 struct ScoopClump(LitterBox);
 
 #[scheduler::async_trait]
-impl Skill<super::Ctx> for ScoopClump {
+impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
     fn name(&self) -> String {
         "ScoopClump".into()
     }
-    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
         let bx = &self.0;
-        let seen: Vec<Detection> = ctx.target.iter().chain(ctx.others.iter()).cloned().collect();
+        let seen: Vec<Detection> = ctx
+            .target
+            .iter()
+            .chain(ctx.others.iter())
+            .cloned()
+            .collect();
         if seen.is_empty() {
-            return Err(SkillError::fatal("no clump has been located: run Locate first"));
+            return Err(SkillError::fatal(
+                "no clump has been located: run Locate first",
+            ));
         }
         let clumps: Vec<Point2<f64>> = seen.iter().map(|d| d.position().xy()).collect();
         if clumps.iter().all(|&c| bx.margin(c) < 0.0) {
@@ -377,27 +390,22 @@ impl Skill<super::Ctx> for ScoopClump {
             ctx.tcp_for_tool(&yaw_pose(Point3::new(p.x, p.y, bx.bed_top + h), yaw))
         };
         let start = c - u * RUN_UP;
-        let end = c + u * 0.005;
+        let end = c + u * END_AHEAD;
         ctx.move_to_pose(&at(start, HOVER))
             .await
             .map_err(|e| e.context("moving the scoop over the litter"))?;
-        let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
-        eprintln!("DEBUG hover: holding {} width {} rel {}", g.holding, g.width, rel(ctx));
         ctx.move_linear(&at(start, -DIG))
             .await
             .map_err(|e| e.context("putting the scoop into the litter"))?;
         ctx.move_linear(&at(end, -DIG))
             .await
             .map_err(|e| e.context("sliding the scoop under the clump"))?;
-        for (k, p) in [at(start, HOVER), at(start, -DIG), at(end, -DIG), at(end, HOVER)].iter().enumerate() {
-            let _ = p;
-            let _ = k;
-        }
-        ctx.move_linear(&at(end, HOVER))
+        // Lifted tipped back, so the clump settles against the back wall.
+        let lifted =
+            at(end, HOVER) * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), -CARRY_TILT);
+        ctx.move_linear(&lifted)
             .await
             .map_err(|e| e.context("lifting the clump out"))?;
-        let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
-        eprintln!("DEBUG lifted: holding {} width {} rel {}", g.holding, g.width, rel(ctx));
         Ok(())
     }
 }
@@ -407,24 +415,23 @@ impl Skill<super::Ctx> for ScoopClump {
 struct DumpInBin(Point2<f64>);
 
 #[scheduler::async_trait]
-impl Skill<super::Ctx> for DumpInBin {
+impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
     fn name(&self) -> String {
         "DumpInBin".into()
     }
-    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
         let mut now = ctx.tool_pose().await?;
         now.translation.z = CARRY_Z;
         ctx.move_linear(&ctx.tcp_for_tool(&now))
             .await
             .map_err(|e| e.context("raising the scoop to carry it"))?;
-        let g = ctx.robot.control_gripper(GripperCommand::Close { force: GRIP }).await?;
-        eprintln!("DEBUG raised: holding {} width {} rel {}", g.holding, g.width, rel(ctx));
         // The open front toward the robot: tipped forward, the post (and
         // the gripper) swing toward the robot, an easy reach.
         let b = self.0;
         let yaw = (-b.y).atan2(-b.x);
         let over = yaw_pose(Point3::new(b.x, b.y, DUMP_Z), yaw);
         let tipped = |a: f64| {
+            let a = if a == 0.0 { -CARRY_TILT } else { a };
             ctx.tcp_for_tool(&(over * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a)))
         };
         // A long carry can need a wrist flip a straight line cannot make:
@@ -435,13 +442,15 @@ impl Skill<super::Ctx> for DumpInBin {
                 .await
                 .map_err(|e| e.context("carrying the scoop over the bin"))?;
         }
-        eprintln!("DEBUG over bin rel {}", rel(ctx));
         // Tipped about the blade, so it stays over the bin all the way.
-        for a in [TIP / 3.0, 2.0 * TIP / 3.0, TIP, TIP / 2.0, 0.0] {
+        for a in [TIP / 2.0, TIP, TIP / 2.0, 0.0] {
+            let a = if a == 0.0 { 1e-3 } else { a };
             ctx.move_linear(&tipped(a)).await.map_err(|e| {
-                e.context(&format!("tipping the scoop to {:.0} degrees", a.to_degrees()))
+                e.context(&format!(
+                    "tipping the scoop to {:.0} degrees",
+                    a.to_degrees()
+                ))
             })?;
-            eprintln!("DEBUG tip {a} rel {}", rel(ctx));
         }
         Ok(())
     }
@@ -451,17 +460,19 @@ impl Skill<super::Ctx> for DumpInBin {
 struct ReturnScoop;
 
 #[scheduler::async_trait]
-impl Skill<super::Ctx> for ReturnScoop {
+impl<R: RobotInterface> Skill<Arm<R>> for ReturnScoop {
     fn name(&self) -> String {
         "ReturnScoop".into()
     }
-    async fn run(&self, ctx: &mut super::Ctx) -> std::result::Result<(), SkillError> {
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
         let rest = ctx.named_pose("scoop rest")?;
         let above = Translation3::new(0.0, 0.0, 0.10) * rest;
         ctx.move_to_pose(&ctx.tcp_for_tool(&above)).await?;
         // Down until it stands (it stops on the table, a little early).
         let just_above = Translation3::new(0.0, 0.0, 0.003) * rest;
-        let report = ctx.move_linear_report(&ctx.tcp_for_tool(&just_above)).await?;
+        let report = ctx
+            .move_linear_report(&ctx.tcp_for_tool(&just_above))
+            .await?;
         if !report.reached && report.final_error > 0.02 {
             return Err(SkillError::failed(format!(
                 "lowering the scoop onto its place stopped {:.4} short",
@@ -490,11 +501,6 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
             ..SimConfig::default()
         },
     )?;
-    {
-        let w = sim.world();
-        let p = w.object_pose("scoop").unwrap();
-        eprintln!("DEBUG truth scoop {:?} yaw {}", p.translation.vector, p.rotation.euler_angles().2);
-    }
     let robot = SafetyBuilder::new(sim).build();
     robot.connect().await?;
     let detector = Detector::new(vec![
@@ -561,7 +567,7 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
             .named("locate clumps")
             .retry(RetryPolicy::attempts(2))
             // None left in the box: the job is done.
-            .on_failure(Transition::goto("return scoop")),
+            .on_failure(Transition::goto("put scoop away")),
         )
         .step(
             Step::new(ScoopClump(litter))
@@ -571,7 +577,7 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
         .step(
             Step::new(DumpInBin(bin_xy))
                 .named("dump in bin")
-                .on_success(Transition::goto(look))
+                .on_success(Transition::goto("put scoop down"))
                 .on_failure(Transition::goto("raise scoop")),
         )
         .step(
@@ -579,12 +585,20 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
                 .named("raise scoop")
                 .on_success(Transition::goto(look)),
         )
-        .step(Step::new(ReturnScoop).named("return scoop"))
+        // After each clump the scoop is put down and picked up afresh: held
+        // by friction alone, it creeps in the fingers as it is turned
+        // about, and a fresh grasp starts every pass square in the pocket.
+        .step(Step::new(ReturnScoop).named("put scoop down"))
+        .step(
+            Step::new(Retreat(0.10))
+                .named("step back from scoop")
+                .on_success(Transition::goto("perceive for scoop")),
+        )
+        .step(Step::new(ReturnScoop).named("put scoop away"))
         .step(Step::new(Retreat(0.10)).named("retreat from scoop"))
         .step(Step::new(home()).named("home at the end"))
-        // Four clumps take about 20 steps each way round; bounded at about
-        // three passes for each.
-        .max_step_executions(90)
+        // A pass takes 13 steps; bounded at about three passes per clump.
+        .max_step_executions(160)
         .build()
         .map_err(|e| RobotError::config("cat_litter task", e.to_string()))?;
     let rule = scene.success.clone().unwrap_or_default();
@@ -604,9 +618,8 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
             .iter()
             .filter(|(_, at)| !matches!(at, Some("bin" | "litter_box")))
             .count();
-        let ok = !clumps.is_empty()
-            && in_bin as f64 >= min_fraction * clumps.len() as f64
-            && stray == 0;
+        let ok =
+            !clumps.is_empty() && in_bin as f64 >= min_fraction * clumps.len() as f64 && stray == 0;
         let mut detail: Vec<String> = clumps
             .iter()
             .map(|(n, at)| format!("{n} in {}", at.unwrap_or("nothing")))
@@ -621,4 +634,74 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
         verdict,
     )
     .await)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn litter_box() -> LitterBox {
+        LitterBox {
+            pose: Isometry3::translation(0.55, -0.10, 0.0),
+            half: Vector2::new(0.22, 0.17),
+            bed_top: 0.05,
+        }
+    }
+
+    #[test]
+    fn a_clump_in_the_open_is_scooped_and_one_against_a_wall_is_not() {
+        let bx = litter_box();
+        let (c, yaw) = plan_scoop(&bx, &[Point2::new(0.55, -0.10)]).unwrap();
+        assert_eq!(c, Point2::new(0.55, -0.10));
+        // The whole scoop stays inside the walls from start to end.
+        let u = Vector2::new(yaw.cos(), yaw.sin());
+        for p in footprint(c - u * RUN_UP, u)
+            .iter()
+            .chain(&footprint(c + u * END_AHEAD, u))
+        {
+            assert!(bx.margin(*p) >= 0.008, "{p:?}");
+        }
+        // 2 cm from the wall at x = 0.33: no direction fits the blade.
+        assert_eq!(plan_scoop(&bx, &[Point2::new(0.35, -0.10)]), None);
+        // A clump outside the box is never a target.
+        assert_eq!(plan_scoop(&bx, &[Point2::new(0.44, 0.23)]), None);
+    }
+
+    #[test]
+    fn the_blade_never_goes_into_the_litter_on_top_of_another_clump() {
+        let bx = litter_box();
+        let a = Point2::new(0.50, -0.10);
+        let b = Point2::new(0.56, -0.10);
+        let (c, yaw) = plan_scoop(&bx, &[a, b]).unwrap();
+        let u = Vector2::new(yaw.cos(), yaw.sin());
+        let other = if c == a { b } else { a };
+        assert!(distance_to_footprint(other, c - u * RUN_UP, u) >= 0.025);
+    }
+
+    #[test]
+    fn the_scoop_pose_comes_from_its_points() {
+        // A synthetic scoop facing +y: blade points around (0.5, 0.3),
+        // the post's top 5 cm behind it (at y = 0.25), 14 cm up.
+        let mut pts = Vec::new();
+        for i in 0..20 {
+            for j in 0..20 {
+                let (x, y) = (-0.04 + 0.004 * i as f64, -0.04 + 0.004 * j as f64);
+                pts.push(Point3::new(0.5 + x, 0.3 + y, 0.006));
+            }
+        }
+        for i in 0..5 {
+            for j in 0..5 {
+                pts.push(Point3::new(
+                    0.496 + 0.002 * i as f64,
+                    0.246 + 0.002 * j as f64,
+                    0.14,
+                ));
+            }
+        }
+        let (post, top, yaw) = scoop_from_points(&pts).unwrap();
+        assert!((post - Point2::new(0.5, 0.25)).norm() < 1e-3, "{post:?}");
+        assert!((top - 0.14).abs() < 1e-9);
+        assert!((wrap(yaw - PI / 2.0)).abs() < 0.02, "{yaw}");
+        assert!(scoop_from_points(&pts[..10]).is_err());
+    }
 }
