@@ -45,6 +45,16 @@ async fn cat_litter_gets_every_clump_into_the_bin() {
         run.detail, run.report.failure
     );
     // The scoop was put back where it stood, and let go of.
-    let last: Vec<_> = run.report.steps.iter().rev().take(3).map(|s| s.name.as_str()).collect();
-    assert_eq!(last, ["home at the end", "retreat from scoop", "put scoop away"]);
+    let last: Vec<_> = run
+        .report
+        .steps
+        .iter()
+        .rev()
+        .take(3)
+        .map(|s| s.name.as_str())
+        .collect();
+    assert_eq!(
+        last,
+        ["home at the end", "retreat from scoop", "put scoop away"]
+    );
 }

@@ -441,19 +441,8 @@ impl RobotInterface for SimRobot {
         let mut settled = 0;
         {
             let mut w = self.world();
-            // Closing ramps on past closed, at the fingers' speed, until the
-            // servo pushes with the full force; opening starts from where
-            // the fingers are.
-            w.finger_goal = match command {
-                GripperCommand::Close { .. } => -w.squeeze_depth(force),
-                _ => width / fingers,
-            };
+            w.finger_goal = width / fingers;
             w.finger_force = force;
-            let (q, _) = w.finger_state();
-            let at = q.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-            if w.finger_goal > w.finger_target && at.is_finite() {
-                w.finger_target = w.finger_target.max(at);
-            }
         }
         loop {
             {

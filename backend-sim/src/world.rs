@@ -183,7 +183,7 @@ impl SimWorld {
         // through a full-speed turn (tests/grasp.rs); each substep rebuilds
         // the arm's mass matrix, the largest cost of a step.
         params.num_solver_iterations = 3;
-        params.contact_softness = SpringCoefficients::new(200.0, 20.0);
+        params.contact_softness = SpringCoefficients::new(60.0, 5.0);
         let arm = load_arm(&mut physics, model, &scene.arm_urdf, &scene.arm_base)?;
         let mut world = Self {
             physics,
@@ -364,26 +364,6 @@ impl SimWorld {
     }
 
     /// Measured finger positions (m each) and velocities.
-    /// How far past closed a closing gripper's servo aims, so that on
-    /// anything it holds, however wide, it pushes with the full `force`
-    /// (the servo's pull, stiffness times error, then exceeds the force and
-    /// is capped at it). Aiming at closed instead, a 15 mm handle would be
-    /// held with the few newtons of the servo's remaining error.
-    pub(crate) fn squeeze_depth(&self, force: f64) -> f64 {
-        let mass = self
-            .arm
-            .fingers
-            .iter()
-            .filter_map(|j| {
-                let (mb, link) = self.physics.multibody_joints.get(j.handle)?;
-                let body = mb.link(link)?.rigid_body_handle();
-                self.physics.bodies.get(body).map(|b| b.mass() as f64)
-            })
-            .fold(0.0, f64::max);
-        // The servo is acceleration based: its force is mass times gain.
-        1.5 * force / (f64::from(FINGER_STIFFNESS) * mass.max(0.01))
-    }
-
     /// The fingers' positions and velocities.
     pub fn finger_state(&self) -> (Vec<f64>, Vec<f64>) {
         self.arm

@@ -66,8 +66,11 @@ const CARRY_TILT: f64 = 0.25;
 /// the angle at which a clump slides on it for any friction in the scene's
 /// range (at most 1.0: 45 degrees).
 const TIP: f64 = 1.1;
-/// Gripping force on the scoop's post, N.
-const GRIP: f64 = 40.0;
+/// Gripping force on the scoop's post, N: a light grip; the scoop weighs
+/// about 0.12 kg. (The simulator's finger servo presses a 14 mm post with
+/// less than this: its force is its stiffness times its position error, capped
+/// at the command.)
+const GRIP: f64 = 15.0;
 
 type Arm<R> = ArmContext<R>;
 
