@@ -127,6 +127,9 @@ pub struct SimWorld {
     pub(crate) physics: PhysicsWorld,
     pub(crate) arm: ArmParts,
     pub(crate) objects: Vec<SimObject>,
+    /// Where each object was placed and its footprint radius (for
+    /// randomization without overlaps).
+    footprints: Vec<(Vector3<f64>, f64)>,
     pub(crate) fixtures: Vec<SimFixture>,
     pub(crate) visuals: HashMap<ColliderHandle, Visual>,
     pub(crate) cameras: Vec<CameraSpec>,
@@ -186,6 +189,7 @@ impl SimWorld {
             physics,
             arm,
             objects: Vec::new(),
+            footprints: Vec::new(),
             fixtures: Vec::new(),
             visuals: HashMap::new(),
             cameras: scene.cameras.clone(),
@@ -314,7 +318,13 @@ impl SimWorld {
                 // Stiff position servo with the force capped at the commanded grip force.
                 l.joint
                     .data
-                    .set_motor(j.axis, self.finger_target as f32, 0.0, 20_000.0, 400.0)
+                    .set_motor(
+                        j.axis,
+                        self.finger_target as f32,
+                        0.0,
+                        FINGER_STIFFNESS,
+                        400.0,
+                    )
                     .set_motor_max_force(j.axis, (self.finger_force as f32).min(j.max_effort));
             }
         }
@@ -354,6 +364,7 @@ impl SimWorld {
     }
 
     /// Measured finger positions (m each) and velocities.
+    /// The fingers' positions and velocities.
     pub fn finger_state(&self) -> (Vec<f64>, Vec<f64>) {
         self.arm
             .fingers
@@ -514,6 +525,49 @@ impl SimWorld {
             .map(|f| f.spec.name.as_str())
     }
 
+    /// Ground truth: what an object touches now (other objects and
+    /// fixtures by name, `arm` for any arm link), with the contact force, N.
+    pub fn object_contacts(&self, name: &str) -> Vec<(String, f64)> {
+        let Some(o) = self.objects.iter().find(|o| o.name == name) else {
+            return Vec::new();
+        };
+        let Some(body) = self.physics.bodies.get(o.body) else {
+            return Vec::new();
+        };
+        let dt = self.step.as_secs_f64();
+        let mut out = Vec::new();
+        for &c in body.colliders() {
+            for pair in self.physics.contact_pairs_with(c) {
+                if !pair.has_any_active_contact() {
+                    continue;
+                }
+                let other = if pair.collider1 == c {
+                    pair.collider2
+                } else {
+                    pair.collider1
+                };
+                let who = if self.arm.colliders.contains(&other) {
+                    "arm".to_owned()
+                } else {
+                    let parent = self.physics.colliders.get(other).and_then(|c| c.parent());
+                    self.objects
+                        .iter()
+                        .find(|o| Some(o.body) == parent)
+                        .map(|o| o.name.clone())
+                        .or_else(|| {
+                            self.fixtures
+                                .iter()
+                                .find(|f| Some(f.body) == parent)
+                                .map(|f| f.spec.name.clone())
+                        })
+                        .unwrap_or_else(|| "floor".to_owned())
+                };
+                out.push((who, pair.total_impulse_magnitude() as f64 / dt));
+            }
+        }
+        out
+    }
+
     /// The segmentation id of an object or fixture.
     pub fn segmentation_id(&self, name: &str) -> Option<u32> {
         self.objects
@@ -549,7 +603,12 @@ impl SimWorld {
         let body = self
             .physics
             .insert_body(RigidBodyBuilder::fixed().pose(to_pose(&f.pose.isometry())));
-        for (centre, size, color) in parts {
+        for (k, (centre, size, color)) in parts.into_iter().enumerate() {
+            let groups = if f.is_granular_part(k) {
+                InteractionGroups::new(GRANULAR, Group::ALL, InteractionTestMode::And)
+            } else {
+                InteractionGroups::default()
+            };
             let col = ColliderBuilder::cuboid(
                 (size[0] / 2.0) as f32,
                 (size[1] / 2.0) as f32,
@@ -560,7 +619,8 @@ impl SimWorld {
                 centre[1] as f32,
                 centre[2] as f32,
             ))
-            .friction(0.7);
+            .friction(0.7)
+            .collision_groups(groups);
             let h = self.physics.insert_collider(col, Some(body));
             self.visuals.insert(
                 h,
@@ -589,19 +649,27 @@ impl SimWorld {
         let mut mass = o.mass;
         let mut friction = o.friction;
         let mut color = o.color;
+        let radius = footprint_radius(&o.shape);
         if let Some(rng) = rng {
             let r = &o.randomize;
-            let dx = rng.symmetric(r.xy);
-            let dy = rng.symmetric(r.xy);
-            let yaw = rng.symmetric(r.yaw);
-            pose = Isometry3::from_parts(
-                nalgebra::Translation3::new(
-                    pose.translation.x + dx,
-                    pose.translation.y + dy,
-                    pose.translation.z,
-                ),
-                nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw) * pose.rotation,
-            );
+            let nominal = pose;
+            for _ in 0..50 {
+                let dx = rng.symmetric(r.xy);
+                let dy = rng.symmetric(r.xy);
+                let yaw = rng.symmetric(r.yaw);
+                pose = Isometry3::from_parts(
+                    nalgebra::Translation3::new(
+                        nominal.translation.x + dx,
+                        nominal.translation.y + dy,
+                        nominal.translation.z,
+                    ),
+                    nalgebra::UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw)
+                        * nominal.rotation,
+                );
+                if !self.overlaps_placed(&pose, radius) {
+                    break;
+                }
+            }
             if let Some([lo, hi]) = r.mass {
                 mass = rng.range(lo, hi);
             }
@@ -662,10 +730,16 @@ impl SimWorld {
                 .ccd_enabled(true)
                 .angular_damping(0.2),
         );
+        let groups = if o.digs {
+            InteractionGroups::new(Group::GROUP_1, !GRANULAR, InteractionTestMode::And)
+        } else {
+            InteractionGroups::default()
+        };
         let col = self.physics.insert_collider(
             ColliderBuilder::new(shape)
                 .mass(mass as f32)
-                .friction(friction as f32),
+                .friction(friction as f32)
+                .collision_groups(groups),
             Some(body),
         );
         self.visuals.insert(
@@ -675,6 +749,7 @@ impl SimWorld {
                 segmentation_id: id,
             },
         );
+        self.footprints.push((pose.translation.vector, radius));
         self.objects.push(SimObject {
             name: o.name.clone(),
             class: o.class.clone().unwrap_or_else(|| o.name.clone()),
@@ -685,6 +760,43 @@ impl SimWorld {
             friction,
         });
         Ok(())
+    }
+}
+
+/// The finger servo's stiffness, 1/s² (an acceleration-based motor).
+const FINGER_STIFFNESS: f32 = 20_000.0;
+
+/// The collision group of granular beds (litter), which digging tools pass
+/// through.
+const GRANULAR: Group = Group::GROUP_2;
+
+/// The radius of a circle about the object's origin that holds its
+/// footprint on the table (x-y), m.
+fn footprint_radius(shape: &ShapeSpec) -> f64 {
+    match shape {
+        ShapeSpec::Box(s) => 0.5 * s[0].hypot(s[1]),
+        ShapeSpec::Sphere(r) => *r,
+        ShapeSpec::Cylinder(c) => c.radius.max(c.height / 2.0),
+        ShapeSpec::Bowl(b) => b.radius,
+        ShapeSpec::Boxes(parts) => parts
+            .iter()
+            .map(|p| {
+                let c = p.pose.xyz;
+                c[0].hypot(c[1]) + 0.5 * p.size.iter().map(|v| v * v).sum::<f64>().sqrt()
+            })
+            .fold(0.0, f64::max),
+        ShapeSpec::Mesh(_) => 0.0,
+    }
+}
+
+impl SimWorld {
+    /// Whether a footprint of `radius` at `pose` would overlap an object
+    /// already placed at about the same height.
+    fn overlaps_placed(&self, pose: &Isometry3<f64>, radius: f64) -> bool {
+        let p = pose.translation.vector;
+        self.footprints.iter().any(|(q, r)| {
+            (p.xy() - q.xy()).norm() < radius + r + 0.005 && (p.z - q.z).abs() < radius + r
+        })
     }
 }
 
