@@ -119,8 +119,13 @@ fn a_backend_left_out_of_the_build_names_its_feature() {
                     "{err}"
                 );
             }
-            // Compiled in but not implemented yet: it says so.
-            Err(err) => assert_eq!(err.kind(), ErrorKind::Unsupported, "{err}"),
+            // Compiled in: a real backend with no settings names what its
+            // own section lacks (a CAN interface, a serial port).
+            Err(err) => {
+                assert_eq!(err.kind(), ErrorKind::Configuration, "{err}");
+                assert!(!err.to_string().contains("feature `"), "{err}");
+                assert!(err.to_string().contains(&format!("[{backend}]")), "{err}");
+            }
             Ok(_) => assert!(enabled, "backend `{backend}` built without its feature"),
         }
     }
