@@ -49,9 +49,12 @@ pub use backend_sim as sim;
 #[cfg(feature = "sim")]
 pub mod scenarios;
 
+pub mod recorder;
+
 pub use perception;
 pub use planner;
 pub use scheduler;
+
 
 #[cfg(feature = "can")]
 pub use backend_can as can;

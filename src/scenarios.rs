@@ -20,10 +20,103 @@ use scheduler::arm::{
     ApproachAbove, ArmContext, CartesianDescend, CheckHolding, Grasp, Lift, Locate, Place, Release,
     Retreat, Sequence, down, home,
 };
-use scheduler::{CancelToken, RetryPolicy, Scheduler, Skill, Step, Task, TaskReport, Transition};
+use scheduler::{
+    CancelToken, EventRecord, RetryPolicy, Scheduler, Skill, Step, Task, TaskReport, Transition,
+};
 
+use crate::recorder::{Recorder, Recording};
 use crate::sim::scene::{FixtureKind, SceneSpec};
 use crate::sim::{SimConfig, SimRobot};
+
+/// The tasks [`run`] knows, in the order they are listed in messages.
+pub const TASKS: [&str; 2] = ["dishwashing", "pick_place"];
+
+/// Tasks that are planned but not implemented yet.
+pub const PLANNED_TASKS: [&str; 1] = ["cat_litter"];
+
+/// A sink for the scheduler's events, called as they happen.
+pub type EventSink = Box<dyn FnMut(&EventRecord) + Send>;
+
+/// How a scenario is run.
+#[derive(Default)]
+pub struct ScenarioOptions {
+    /// Domain-randomization seed; `None` builds the scene as written.
+    pub seed: Option<u64>,
+    /// A shipped scene's name or a scene file's path; `None` is the task's
+    /// own scene (`tabletop` for pick and place, `dishwashing`).
+    pub scene: Option<String>,
+    /// Pace simulated time to the wall clock (run it on an unpaused clock).
+    pub realtime: bool,
+    /// Called with every scheduler event as it happens.
+    pub on_event: Option<EventSink>,
+}
+
+impl std::fmt::Debug for ScenarioOptions {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("ScenarioOptions")
+            .field("seed", &self.seed)
+            .field("scene", &self.scene)
+            .field("realtime", &self.realtime)
+            .field("on_event", &self.on_event.is_some())
+            .finish()
+    }
+}
+
+/// The scene a task runs on unless told otherwise.
+pub fn default_scene(task: &str) -> Option<&'static str> {
+    match task {
+        "pick_place" => Some("tabletop"),
+        "dishwashing" => Some("dishwashing"),
+        _ => None,
+    }
+}
+
+/// Runs the task named `task` (one of [`TASKS`]).
+///
+/// # Errors
+/// [`RobotError::Configuration`] for an unknown task, listing the valid
+/// ones, or a planned one that is not implemented yet; set-up errors (scene,
+/// URDF) otherwise. Task failures are in the returned run.
+pub async fn run(task: &str, options: ScenarioOptions) -> Result<ScenarioRun> {
+    match task {
+        "pick_place" => pick_place_with(options).await,
+        "dishwashing" => dishwashing_with(options).await,
+        t if PLANNED_TASKS.contains(&t) => Err(RobotError::config(
+            "task",
+            format!(
+                "task `{t}` is not implemented yet; available tasks: {}",
+                TASKS.join(", ")
+            ),
+        )),
+        t => Err(RobotError::config(
+            "task",
+            format!("unknown task `{t}`; available tasks: {}", TASKS.join(", ")),
+        )),
+    }
+}
+
+async fn set_up(
+    task: &str,
+    options: &ScenarioOptions,
+) -> Result<(SceneSpec, SafetyStack<Recorder<SimRobot>>)> {
+    let scene_name = options
+        .scene
+        .clone()
+        .or_else(|| default_scene(task).map(str::to_owned))
+        .unwrap_or_default();
+    let scene = SceneSpec::load(&scene_name)?;
+    let sim = SimRobot::from_scene(
+        scene.clone(),
+        &SimConfig {
+            seed: options.seed,
+            realtime: options.realtime,
+            ..SimConfig::default()
+        },
+    )?;
+    let robot = SafetyBuilder::new(Recorder::new(sim)).build();
+    robot.connect().await?;
+    Ok((scene, robot))
+}
 
 /// The outcome of one scenario run.
 #[derive(Debug, Clone)]
@@ -41,6 +134,15 @@ pub struct ScenarioRun {
     /// Camera frames at key moments (what the robot saw when it looked, and
     /// at the end), for reports.
     pub snapshots: Vec<(String, robot_interface::CameraFrame)>,
+    /// The scene's name.
+    pub scene: String,
+    /// The arm's URDF file.
+    pub arm_urdf: std::path::PathBuf,
+    /// The arm's joint names, base to tip.
+    pub joint_names: Vec<String>,
+    /// What went between the safety stack and the simulator: set-points,
+    /// measured joint states, gripper commands, camera frames.
+    pub recording: Recording,
 }
 
 /// The planner's obstacles for a scene's fixtures: a table as a block down
@@ -113,7 +215,7 @@ fn cube(name: &str, hsv_min: [f32; 3], hsv_max: [f32; 3]) -> ObjectClass {
         .with_nominal_size(0.04)
 }
 
-type Ctx = ArmContext<SafetyStack<SimRobot>>;
+type Ctx = ArmContext<SafetyStack<Recorder<SimRobot>>>;
 
 /// The recovery before a grasp is retried: open, back off, look again and
 /// come down on the object afresh.
@@ -137,17 +239,24 @@ async fn run_and_judge(
     ctx: &mut Ctx,
     task: &Task<Ctx>,
     settle: std::time::Duration,
+    on_event: Option<EventSink>,
     verdict: impl FnOnce(&crate::sim::SimWorld) -> (bool, Vec<String>),
 ) -> ScenarioRun {
     let wall = Instant::now();
-    let t0 = ctx.robot.get_ref().get_ref().sim_time();
-    let report = Scheduler::new().run(task, ctx, &CancelToken::new()).await;
+    let t0 = ctx.robot.get_ref().get_ref().get_ref().sim_time();
+    let mut scheduler = Scheduler::new();
+    if let Some(sink) = on_event {
+        scheduler = scheduler.on_event(sink);
+    }
+    let report = scheduler.run(task, ctx, &CancelToken::new()).await;
     if let Ok(f) = ctx.robot.get_camera_image().await {
         ctx.snapshots.push(("final".into(), f));
     }
     let snapshots = std::mem::take(&mut ctx.snapshots);
-    let sim = ctx.robot.get_ref().get_ref();
+    let recorder = ctx.robot.get_ref().get_ref();
+    let sim = recorder.get_ref();
     sim.step_for(settle);
+    let recording = recorder.take_recording();
     let sim_seconds = (sim.sim_time() - t0).as_secs_f64();
     let (ok, detail) = verdict(&sim.world());
     ScenarioRun {
@@ -157,6 +266,10 @@ async fn run_and_judge(
         sim_seconds,
         wall_seconds: wall.elapsed().as_secs_f64(),
         snapshots,
+        scene: sim.scene().name.clone(),
+        arm_urdf: sim.scene().arm_urdf.clone(),
+        joint_names: sim.model().joints.iter().map(|j| j.name.clone()).collect(),
+        recording,
     }
 }
 
@@ -227,16 +340,19 @@ fn pick_and_place_steps(class: &str, goal: &str) -> Vec<Step<Ctx>> {
 /// # Errors
 /// Set-up errors (scene, URDF); task failures are in the returned run.
 pub async fn pick_place(seed: Option<u64>) -> Result<ScenarioRun> {
-    let scene = SceneSpec::load("tabletop")?;
-    let sim = SimRobot::from_scene(
-        scene.clone(),
-        &SimConfig {
-            seed,
-            ..SimConfig::default()
-        },
-    )?;
-    let robot = SafetyBuilder::new(sim).build();
-    robot.connect().await?;
+    pick_place_with(ScenarioOptions {
+        seed,
+        ..ScenarioOptions::default()
+    })
+    .await
+}
+
+/// [`pick_place`] with a scene, pacing and an event sink of the caller's.
+///
+/// # Errors
+/// As [`pick_place`].
+pub async fn pick_place_with(mut options: ScenarioOptions) -> Result<ScenarioRun> {
+    let (scene, robot) = set_up("pick_place", &options).await?;
     let detector = Detector::new(vec![
         cube("red", [345.0, 0.55, 0.25], [15.0, 1.0, 1.0]),
         cube("blue", [205.0, 0.55, 0.25], [250.0, 1.0, 1.0]),
@@ -295,7 +411,14 @@ pub async fn pick_place(seed: Option<u64>) -> Result<ScenarioRun> {
         }
         (ok, detail)
     };
-    Ok(run_and_judge(&mut ctx, &task, std::time::Duration::ZERO, verdict).await)
+    Ok(run_and_judge(
+        &mut ctx,
+        &task,
+        std::time::Duration::ZERO,
+        options.on_event.take(),
+        verdict,
+    )
+    .await)
 }
 
 /// Runs dishwashing on the `dishwashing` scene: each bowl is found with the
@@ -306,16 +429,19 @@ pub async fn pick_place(seed: Option<u64>) -> Result<ScenarioRun> {
 /// # Errors
 /// Set-up errors (scene, URDF); task failures are in the returned run.
 pub async fn dishwashing(seed: Option<u64>) -> Result<ScenarioRun> {
-    let scene = SceneSpec::load("dishwashing")?;
-    let sim = SimRobot::from_scene(
-        scene.clone(),
-        &SimConfig {
-            seed,
-            ..SimConfig::default()
-        },
-    )?;
-    let robot = SafetyBuilder::new(sim).build();
-    robot.connect().await?;
+    dishwashing_with(ScenarioOptions {
+        seed,
+        ..ScenarioOptions::default()
+    })
+    .await
+}
+
+/// [`dishwashing`] with a scene, pacing and an event sink of the caller's.
+///
+/// # Errors
+/// As [`dishwashing`].
+pub async fn dishwashing_with(mut options: ScenarioOptions) -> Result<ScenarioRun> {
+    let (scene, robot) = set_up("dishwashing", &options).await?;
     let detector = Detector::new(vec![
         ObjectClass::new("bowl", [0.0, 0.0, 0.80], [360.0, 0.12, 1.0])
             .with_size(0.04, 0.12)
@@ -427,6 +553,7 @@ pub async fn dishwashing(seed: Option<u64>) -> Result<ScenarioRun> {
         &mut ctx,
         &task,
         std::time::Duration::from_millis(500),
+        options.on_event.take(),
         verdict,
     )
     .await)
