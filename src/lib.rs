@@ -55,6 +55,8 @@ pub use perception;
 pub use planner;
 pub use scheduler;
 
+#[cfg(feature = "cli")]
+pub mod cli;
 
 #[cfg(feature = "can")]
 pub use backend_can as can;

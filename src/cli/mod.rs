@@ -1,0 +1,747 @@
+//! The `armkit` command (cargo feature `cli`, on by default).
+//!
+//! `src/bin/armkit.rs` only calls [`main`]; everything else lives here so
+//! tests can reach it. Subcommands:
+//!
+//! - `armkit run <task>`: runs a task on the simulator, with a progress
+//!   line, a report directory (`--report DIR`) and an MCAP recording
+//!   (`--record FILE.mcap`).
+//! - `armkit render --scene NAME --out FILE.png`: what the scene's camera
+//!   sees, as RGB, depth and segmentation PNGs.
+//! - `armkit replay FILE.mcap`: plays a recording's commands through the
+//!   mock backend and reports where the states diverge.
+//! - `armkit jog --config FILE`: reads the state and moves one joint by a
+//!   small step, through the safety stack.
+//! - `armkit bench`: runs every crate's benchmark from the source tree and
+//!   prints one table.
+//! - `armkit scan can|serial`: not implemented yet; it says so.
+//!
+//! Exit codes: 0 success, 1 an error (bad arguments, files, set-up), 2 the
+//! task ran and failed (or a replay diverged beyond its tolerance).
+
+use std::fmt;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use clap::{Parser, Subcommand, ValueEnum};
+
+use crate::scenarios::{self, ScenarioOptions, ScenarioRun};
+use scheduler::{Event, EventRecord};
+
+pub mod mcap;
+pub mod plot;
+pub mod report;
+
+/// Exit code for a task that ran and failed.
+pub const EXIT_TASK_FAILED: i32 = 2;
+/// Exit code for an error.
+pub const EXIT_ERROR: i32 = 1;
+
+/// An error the command reports: a message for a person, and an exit code.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CliError {
+    /// What went wrong, naming the thing involved and what to do.
+    pub message: String,
+    /// The process exit code.
+    pub code: i32,
+}
+
+impl CliError {
+    /// An error with exit code [`EXIT_ERROR`].
+    pub fn new(message: impl Into<String>) -> Self {
+        Self {
+            message: message.into(),
+            code: EXIT_ERROR,
+        }
+    }
+
+    fn not_implemented(what: &str) -> Self {
+        Self::new(format!(
+            "`armkit {what}` is not implemented yet (tracked in issue 8); \
+             implemented: run, render, replay, jog, bench"
+        ))
+    }
+}
+
+impl fmt::Display for CliError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.message)
+    }
+}
+
+impl std::error::Error for CliError {}
+
+impl From<crate::RobotError> for CliError {
+    fn from(e: crate::RobotError) -> Self {
+        Self::new(e.to_string())
+    }
+}
+
+/// The command line.
+#[derive(Debug, Parser)]
+#[command(
+    name = "armkit",
+    version,
+    about = "Run robot-arm tasks, record them, look at them."
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a task headless on the simulator.
+    Run(RunArgs),
+    /// Render what a scene's camera sees (RGB, depth, segmentation PNGs).
+    Render(RenderArgs),
+    /// Play a recording's commands through the mock backend and report where
+    /// the replayed joint states diverge from the recorded ones.
+    Replay(ReplayArgs),
+    /// Read the state and move one joint by a small step (safety stack on).
+    Jog(JogArgs),
+    /// List the devices on a CAN interface or a serial port (not
+    /// implemented yet).
+    Scan {
+        /// What to scan.
+        #[command(subcommand)]
+        bus: ScanBus,
+    },
+    /// Run every crate's benchmark (`cargo bench -p CRATE`, from the
+    /// source tree) and print one table of their figures.
+    Bench(BenchArgs),
+}
+
+/// `armkit run`.
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The task: dishwashing or pick_place.
+    pub task: String,
+    /// A shipped scene's name (tabletop, dishwashing, cat_litter) or a scene
+    /// file; default: the task's own scene.
+    #[arg(long)]
+    pub scene: Option<String>,
+    /// Domain-randomization seed; default: the scene as written.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// A config file (`backend = "sim"`; its `[sim]` settings apply unless
+    /// given on the command line).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Write a report here: summary.json, camera PNGs, trajectory.csv,
+    /// trajectory.png, and recording.mcap.
+    #[arg(long, value_name = "DIR")]
+    pub report: Option<PathBuf>,
+    /// Pace simulated time to the wall clock.
+    #[arg(long)]
+    pub realtime: bool,
+    /// Record joint states and commands, gripper, camera and task events to
+    /// an MCAP file (Foxglove opens it).
+    #[arg(long, value_name = "FILE.mcap")]
+    pub record: Option<PathBuf>,
+}
+
+/// `armkit render`.
+#[derive(Debug, clap::Args)]
+pub struct RenderArgs {
+    /// A shipped scene's name or a scene file.
+    #[arg(long)]
+    pub scene: String,
+    /// The RGB image; `_depth.png` and `_seg.png` are written next to it.
+    #[arg(long, value_name = "FILE.png")]
+    pub out: PathBuf,
+    /// Which of the scene's cameras; default: its first.
+    #[arg(long)]
+    pub camera: Option<String>,
+    /// Domain-randomization seed.
+    #[arg(long)]
+    pub seed: Option<u64>,
+}
+
+/// `armkit replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// A recording made with `armkit run --record` (or `--report`).
+    pub file: PathBuf,
+    /// Divergence above this, rad (or m), is reported as diverging.
+    #[arg(long, default_value_t = 0.05)]
+    pub tolerance: f64,
+}
+
+/// `armkit jog`.
+#[derive(Debug, clap::Args)]
+pub struct JogArgs {
+    /// The robot's config file (any backend compiled in).
+    #[arg(long)]
+    pub config: PathBuf,
+    /// The joint to move, by name or index from 0; default: the last joint.
+    #[arg(long)]
+    pub joint: Option<String>,
+    /// The step, rad (or m); at most 0.2 in magnitude.
+    #[arg(long, default_value_t = 0.05, allow_hyphen_values = true)]
+    pub step: f64,
+}
+
+/// `armkit bench`.
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    /// Only these crates (repeatable); default: every crate with a benchmark.
+    #[arg(long = "crate", value_name = "CRATE")]
+    pub crates: Vec<String>,
+}
+
+/// The crates with a benchmark that prints `name: value unit` lines.
+pub const BENCH_CRATES: [&str; 5] = [
+    "backend-sim",
+    "planner",
+    "backend-can",
+    "backend-serial",
+    "scheduler",
+];
+
+/// `armkit scan`'s buses.
+#[derive(Debug, Subcommand)]
+pub enum ScanBus {
+    /// CANopen nodes (heartbeats, 0x1018 identity) and MIT motors.
+    Can {
+        /// The interface, e.g. can0.
+        iface: String,
+    },
+    /// Dynamixel or Feetech servos at the common baud rates.
+    Serial {
+        /// The port, e.g. /dev/ttyUSB0.
+        port: String,
+        /// The servo protocol.
+        #[arg(long, value_enum, default_value_t = Protocol::Dynamixel)]
+        protocol: Protocol,
+    },
+}
+
+/// Serial servo protocols.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Protocol {
+    /// Dynamixel protocol 2.0.
+    Dynamixel,
+    /// Feetech STS/SCS.
+    Feetech,
+}
+
+/// Parses `std::env::args`, runs the command, prints errors; returns the
+/// process exit code.
+pub fn main() -> i32 {
+    match Cli::try_parse() {
+        Ok(cli) => match execute(cli) {
+            Ok(code) => code,
+            Err(e) => {
+                eprintln!("armkit: {e}");
+                e.code
+            }
+        },
+        Err(e) => {
+            let _ = e.print();
+            if e.use_stderr() { EXIT_ERROR } else { 0 }
+        }
+    }
+}
+
+/// Runs a parsed command; returns the exit code on success.
+///
+/// # Errors
+/// A [`CliError`] naming what went wrong.
+pub fn execute(cli: Cli) -> Result<i32, CliError> {
+    match cli.command {
+        Command::Run(args) => run(&args),
+        Command::Render(args) => render(&args).map(|_| 0),
+        Command::Replay(args) => mcap::replay_command(&args),
+        Command::Jog(args) => jog(&args).map(|_| 0),
+        Command::Scan { bus } => Err(CliError::not_implemented(match bus {
+            ScanBus::Can { .. } => "scan can",
+            ScanBus::Serial { .. } => "scan serial",
+        })),
+        Command::Bench(args) => bench(&args).map(|_| 0),
+    }
+}
+
+fn runtime(paused: bool) -> Result<tokio::runtime::Runtime, CliError> {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .start_paused(paused)
+        .build()
+        .map_err(|e| CliError::new(format!("cannot start a tokio runtime: {e}")))
+}
+
+/// Checks a task name before anything is set up.
+///
+/// # Errors
+/// An unknown task, or one not implemented yet, listing the valid ones.
+pub fn check_task(task: &str) -> Result<(), CliError> {
+    if scenarios::TASKS.contains(&task) {
+        return Ok(());
+    }
+    let valid = scenarios::TASKS.join(", ");
+    if scenarios::PLANNED_TASKS.contains(&task) {
+        Err(CliError::new(format!(
+            "task `{task}` is not implemented yet; available tasks: {valid}"
+        )))
+    } else {
+        Err(CliError::new(format!(
+            "unknown task `{task}`; available tasks: {valid}"
+        )))
+    }
+}
+
+/// The simulator settings `run` takes from a config file.
+#[derive(Debug, Default, PartialEq)]
+struct SimSettings {
+    scene: Option<String>,
+    seed: Option<u64>,
+    realtime: bool,
+}
+
+/// Reads a config file for `run`: it must pick the simulator, since the
+/// tasks judge success from the simulator's ground truth.
+fn sim_settings(path: &Path) -> Result<SimSettings, CliError> {
+    let shown = path.display();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::new(format!("cannot read config file {shown}: {e}")))?;
+    let table: toml::Table = toml::from_str(&text)
+        .map_err(|e| CliError::new(format!("malformed config file {shown}: {e}")))?;
+    let backend = table
+        .get("backend")
+        .and_then(|b| b.as_str())
+        .unwrap_or_default();
+    if backend != "sim" {
+        // Let the facade say what is wrong first: an unknown backend, or one
+        // whose cargo feature is not compiled in.
+        crate::robot_from_config(path)?;
+        return Err(CliError::new(format!(
+            "config file {shown} picks backend `{backend}`, but `armkit run` runs tasks on the \
+             simulator only (a task's success is judged from the simulator's ground truth); \
+             use a config with backend = \"sim\", or `armkit jog --config {shown}` for hardware"
+        )));
+    }
+    let sim = table.get("sim").and_then(|s| s.as_table());
+    let get = |k: &str| sim.and_then(|s| s.get(k));
+    let scene_dir = path.parent().unwrap_or(Path::new("."));
+    Ok(SimSettings {
+        scene: get("scene").and_then(|s| s.as_str()).map(|s| {
+            // A scene file is relative to the config file, a name is a name.
+            if s.ends_with(".toml") || s.contains('/') {
+                scene_dir.join(s).display().to_string()
+            } else {
+                s.to_owned()
+            }
+        }),
+        seed: get("seed")
+            .and_then(|s| s.as_integer())
+            .and_then(|s| u64::try_from(s).ok()),
+        realtime: get("realtime").and_then(|r| r.as_bool()).unwrap_or(false),
+    })
+}
+
+/// Creates `dir` (and its parents) for a report.
+///
+/// # Errors
+/// Naming the directory when it cannot be created or written.
+pub fn prepare_report_dir(dir: &Path) -> Result<(), CliError> {
+    let unwritable = |e: std::io::Error| {
+        CliError::new(format!(
+            "cannot write report directory {}: {e}",
+            dir.display()
+        ))
+    };
+    std::fs::create_dir_all(dir).map_err(unwritable)?;
+    let probe = dir.join(".armkit-write-test");
+    std::fs::write(&probe, b"").map_err(unwritable)?;
+    let _ = std::fs::remove_file(probe);
+    Ok(())
+}
+
+/// The progress line and the events of a run.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    events: Arc<Mutex<Vec<EventRecord>>>,
+}
+
+impl Progress {
+    fn new(task: &str) -> Self {
+        let bar = if std::io::stdout().is_terminal() {
+            indicatif::ProgressBar::new_spinner()
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        if let Ok(style) = indicatif::ProgressStyle::with_template("{spinner} [{elapsed}] {msg}") {
+            bar.set_style(style);
+        }
+        bar.set_message(format!("{task}: starting"));
+        bar.enable_steady_tick(std::time::Duration::from_millis(120));
+        Self {
+            bar,
+            events: Arc::default(),
+        }
+    }
+
+    /// The scheduler's event sink: updates the line and keeps the event.
+    fn sink(&self) -> scenarios::EventSink {
+        let bar = self.bar.clone();
+        let events = Arc::clone(&self.events);
+        let mut steps = 0usize;
+        let mut retries = 0usize;
+        Box::new(move |r: &EventRecord| {
+            match &r.event {
+                Event::StepStarted { step, attempt } => {
+                    if *attempt == 1 {
+                        steps += 1;
+                    }
+                    bar.set_message(format!(
+                        "step {steps}: {step} (attempt {attempt}) · retries so far: {retries} · \
+                         robot time {:.1} s",
+                        r.robot_time_s.unwrap_or(0.0)
+                    ));
+                }
+                Event::StepRetried { step, reason, .. } => {
+                    retries += 1;
+                    bar.println(format!("  retrying {step}: {reason}"));
+                }
+                Event::RecoveryStarted { step, recovery } => {
+                    bar.set_message(format!("step {steps}: {step}: recovering with {recovery}"));
+                }
+                _ => {}
+            }
+            events
+                .lock()
+                .unwrap_or_else(|e| e.into_inner())
+                .push(r.clone());
+        })
+    }
+
+    fn finish(self) -> Vec<EventRecord> {
+        self.bar.finish_and_clear();
+        std::mem::take(&mut *self.events.lock().unwrap_or_else(|e| e.into_inner()))
+    }
+}
+
+/// `armkit run`: returns 0 on success, [`EXIT_TASK_FAILED`] on a failed task.
+///
+/// # Errors
+/// Bad task, scene or config, an unwritable report directory or recording,
+/// set-up errors.
+pub fn run(args: &RunArgs) -> Result<i32, CliError> {
+    check_task(&args.task)?;
+    let from_config = match &args.config {
+        Some(path) => sim_settings(path)?,
+        None => SimSettings::default(),
+    };
+    if let Some(dir) = &args.report {
+        prepare_report_dir(dir)?;
+    }
+    if let Some(file) = &args.record {
+        mcap::check_writable(file)?;
+    }
+    let realtime = args.realtime || from_config.realtime;
+    let scene = args.scene.clone().or(from_config.scene);
+    let seed = args.seed.or(from_config.seed);
+    let progress = Progress::new(&args.task);
+    let options = ScenarioOptions {
+        seed,
+        scene: scene.clone(),
+        realtime,
+        on_event: Some(progress.sink()),
+    };
+    let rt = runtime(!realtime)?;
+    let result = rt.block_on(scenarios::run(&args.task, options));
+    let events = progress.finish();
+    let run = result?;
+    print_steps(&run);
+    let meta = report::RunMeta {
+        task: args.task.clone(),
+        scene: run.scene.clone(),
+        scene_arg: scene,
+        seed,
+        backend: "sim".into(),
+        realtime,
+    };
+    if let Some(file) = &args.record {
+        mcap::write_recording(file, &meta, &run, &events)?;
+        println!("wrote {}", file.display());
+    }
+    if let Some(dir) = &args.report {
+        let files = report::write_report(dir, &meta, &run, &events)?;
+        println!(
+            "wrote {} files to {}: {}",
+            files.len(),
+            dir.display(),
+            files.join(", ")
+        );
+    }
+    println!(
+        "{}: {} ({:.1} s simulated in {:.1} s)",
+        args.task,
+        if run.success { "success" } else { "FAILED" },
+        run.sim_seconds,
+        run.wall_seconds
+    );
+    Ok(if run.success { 0 } else { EXIT_TASK_FAILED })
+}
+
+fn print_steps(run: &ScenarioRun) {
+    for s in &run.report.steps {
+        println!(
+            "  {:<24} {:?} after {} attempt(s){}",
+            s.name,
+            s.outcome,
+            s.attempts,
+            s.error
+                .as_deref()
+                .map(|e| format!(": {e}"))
+                .unwrap_or_default()
+        );
+    }
+    if let Some(f) = &run.report.failure {
+        println!("failure: {f}");
+    }
+    println!("{}", run.detail);
+}
+
+/// `armkit render`: writes FILE.png (RGB) and, next to it, FILE_depth.png and
+/// FILE_seg.png. Returns the paths written.
+///
+/// # Errors
+/// An unknown scene (listing the shipped ones) or camera, or a file that
+/// cannot be written.
+pub fn render(args: &RenderArgs) -> Result<Vec<PathBuf>, CliError> {
+    use crate::sim::{SceneSpec, SimConfig, SimRobot};
+    let scene = SceneSpec::load(&args.scene)?;
+    let camera = match &args.camera {
+        Some(c) => c.clone(),
+        None => scene
+            .cameras
+            .first()
+            .map(|c| c.name.clone())
+            .ok_or_else(|| CliError::new(format!("scene `{}` has no camera", scene.name)))?,
+    };
+    let sim = SimRobot::from_scene(
+        scene,
+        &SimConfig {
+            seed: args.seed,
+            ..SimConfig::default()
+        },
+    )?;
+    let frame = sim.render_camera(&camera)?;
+    let files = report::write_frame_pngs(&frame, &args.out)?;
+    for f in &files {
+        println!("wrote {}", f.display());
+    }
+    Ok(files)
+}
+
+/// The largest step `jog` takes, rad or m.
+pub const MAX_JOG_STEP: f64 = 0.2;
+
+/// `armkit jog`: connects through the config's safety stack, prints the
+/// joint state, moves one joint by `--step`, prints the state again.
+///
+/// # Errors
+/// Config errors (a backend not compiled in names its feature), an unknown
+/// joint, a step over [`MAX_JOG_STEP`], and the robot's refusals.
+pub fn jog(args: &JogArgs) -> Result<(), CliError> {
+    if !args.step.is_finite() || args.step.abs() > MAX_JOG_STEP {
+        return Err(CliError::new(format!(
+            "jog step {} is larger than the {MAX_JOG_STEP} jog limit",
+            args.step
+        )));
+    }
+    let robot = crate::robot_from_config(&args.config)?;
+    let rt = runtime(false)?;
+    rt.block_on(async {
+        use crate::{MotionOptions, RobotInterface};
+        robot.connect().await?;
+        let model = robot.model();
+        let index = match &args.joint {
+            None => model.dof().saturating_sub(1),
+            Some(j) => match j.parse::<usize>() {
+                Ok(i) if i < model.dof() => i,
+                _ => model
+                    .joints
+                    .iter()
+                    .position(|s| &s.name == j)
+                    .ok_or_else(|| {
+                        CliError::new(format!(
+                            "no joint `{j}` on arm `{}`; joints: {}",
+                            model.name,
+                            model
+                                .joints
+                                .iter()
+                                .map(|s| s.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", ")
+                        ))
+                    })?,
+            },
+        };
+        let before = robot.get_joint_state().await?;
+        print_state("before", &robot.model().joints, before.positions.as_slice());
+        let mut q = before.positions.as_slice().to_vec();
+        q[index] += args.step;
+        let target = robot.model().positions(q)?;
+        let options = MotionOptions {
+            velocity_scale: 0.1,
+            acceleration_scale: 0.1,
+            ..MotionOptions::default()
+        };
+        let outcome = robot.move_joints(&target, &options).await?;
+        let after = robot.get_joint_state().await?;
+        print_state("after", &robot.model().joints, after.positions.as_slice());
+        println!(
+            "moved {} by {:+.4}: reached {}",
+            robot.model().joints[index].name,
+            args.step,
+            outcome.reached
+        );
+        robot.disconnect().await?;
+        Ok::<_, CliError>(())
+    })
+}
+
+fn print_state(label: &str, joints: &[crate::JointSpec], q: &[f64]) {
+    let parts: Vec<String> = joints
+        .iter()
+        .zip(q)
+        .map(|(j, q)| format!("{}={q:+.4}", j.name))
+        .collect();
+    println!("{label}: {}", parts.join(" "));
+}
+
+/// One benchmark figure: `name: value unit`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// The crate whose benchmark printed it.
+    pub krate: String,
+    /// The figure's name, e.g. `sim.steps_per_s`.
+    pub name: String,
+    /// Its value.
+    pub value: f64,
+    /// Its unit, e.g. `steps/s`.
+    pub unit: String,
+}
+
+/// The `name: value unit` lines of a benchmark's output; other lines are
+/// skipped.
+pub fn parse_figures(krate: &str, output: &str) -> Vec<Figure> {
+    output
+        .lines()
+        .filter_map(|line| {
+            let (name, rest) = line.trim().split_once(": ")?;
+            if name.is_empty() || name.contains(char::is_whitespace) {
+                return None;
+            }
+            let (value, unit) = rest.trim().split_once(' ').unwrap_or((rest.trim(), ""));
+            Some(Figure {
+                krate: krate.to_owned(),
+                name: name.to_owned(),
+                value: value.parse().ok()?,
+                unit: unit.trim().to_owned(),
+            })
+        })
+        .collect()
+}
+
+/// `armkit bench`: runs `cargo bench -p CRATE` for each crate in the source
+/// tree this binary was built from, then prints one table. A crate whose
+/// benchmark fails is reported and the others still run.
+///
+/// # Errors
+/// An unknown crate (listing the valid ones), no cargo, or every benchmark
+/// failing.
+pub fn bench(args: &BenchArgs) -> Result<Vec<Figure>, CliError> {
+    for c in &args.crates {
+        if !BENCH_CRATES.contains(&c.as_str()) {
+            return Err(CliError::new(format!(
+                "no benchmark in crate `{c}`; crates with one: {}",
+                BENCH_CRATES.join(", ")
+            )));
+        }
+    }
+    let crates: Vec<&str> = if args.crates.is_empty() {
+        BENCH_CRATES.to_vec()
+    } else {
+        args.crates.iter().map(String::as_str).collect()
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let mut figures = Vec::new();
+    let mut failed = Vec::new();
+    for c in &crates {
+        eprintln!("armkit bench: cargo bench -p {c} ...");
+        let out = std::process::Command::new(&cargo)
+            .args(["bench", "-p", c])
+            .current_dir(root)
+            .stderr(std::process::Stdio::inherit())
+            .output()
+            .map_err(|e| {
+                CliError::new(format!(
+                    "cannot run `cargo bench -p {c}` in {}: {e} (is cargo on PATH, and the \
+                     source tree still there?)",
+                    root.display()
+                ))
+            })?;
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        if !out.status.success() {
+            failed.push(format!("{c} ({})", out.status));
+        }
+        figures.extend(parse_figures(c, &stdout));
+    }
+    let width = figures
+        .iter()
+        .map(|f| f.name.len())
+        .max()
+        .unwrap_or(4)
+        .max(4);
+    println!("{:<16} {:<width$} {:>14} unit", "crate", "name", "value");
+    for f in &figures {
+        println!(
+            "{:<16} {:<width$} {:>14} {}",
+            f.krate, f.name, f.value, f.unit
+        );
+    }
+    if !failed.is_empty() {
+        println!("failed: {}", failed.join(", "));
+        if figures.is_empty() {
+            return Err(CliError::new(format!(
+                "every benchmark failed: {}",
+                failed.join(", ")
+            )));
+        }
+    }
+    Ok(figures)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn benchmark_lines_become_figures_and_other_lines_are_skipped() {
+        let out = "running 0 tests\nsim.steps_per_s: 23847 steps/s\nik.ur5e.analytic.solve_rate: 100.00 %\n\
+                   plan: not a number\ncan.cycle_overhead_us: 7.4 us\n";
+        let f = parse_figures("x", out);
+        assert_eq!(f.len(), 3);
+        assert_eq!(f[0].name, "sim.steps_per_s");
+        assert_eq!(f[0].value, 23847.0);
+        assert_eq!(f[0].unit, "steps/s");
+        assert_eq!(f[1].unit, "%");
+        assert_eq!(f[2].value, 7.4);
+    }
+
+    #[test]
+    fn a_task_name_is_checked_before_anything_runs() {
+        assert!(check_task("pick_place").is_ok());
+        let e = check_task("cat_litter").unwrap_err();
+        assert!(e.message.contains("not implemented yet"));
+        let e = check_task("x").unwrap_err();
+        assert!(e.message.contains("dishwashing, pick_place"));
+    }
+}

@@ -1,0 +1,301 @@
+#![allow(clippy::unwrap_used)]
+//! The `armkit` command, run as a user runs it: its files and its errors.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn armkit(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_armkit"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("armkit-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+#[test]
+fn unknown_task_lists_the_valid_ones() {
+    let o = armkit(&["run", "juggling"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("unknown task `juggling`"), "{e}");
+    assert!(e.contains("dishwashing, pick_place"), "{e}");
+}
+
+#[test]
+fn cat_litter_says_it_is_not_implemented_and_lists_the_valid_tasks() {
+    let o = armkit(&["run", "cat_litter"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("`cat_litter` is not implemented yet"), "{e}");
+    assert!(e.contains("dishwashing, pick_place"), "{e}");
+}
+
+#[test]
+fn unknown_scene_lists_the_shipped_ones() {
+    let o = armkit(&["run", "pick_place", "--scene", "moon_base"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("moon_base"), "{e}");
+    assert!(e.contains("tabletop, dishwashing, cat_litter"), "{e}");
+}
+
+#[test]
+fn unwritable_report_directory_is_named() {
+    // Under a regular file: no directory can be made there, even by root.
+    let dir = temp_dir("unwritable");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("a-file");
+    std::fs::write(&file, b"x").unwrap();
+    let report = file.join("report");
+    let o = armkit(&["run", "pick_place", "--report", report.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("cannot write report directory"), "{e}");
+    assert!(e.contains(report.to_str().unwrap()), "{e}");
+}
+
+// Under `--all-features` no backend is missing; `cargo test -p armkit --test
+// cli` (default features) runs this.
+#[cfg(not(feature = "can"))]
+#[test]
+fn a_backend_missing_from_the_build_names_its_feature() {
+    for args in [
+        &[
+            "run",
+            "pick_place",
+            "--config",
+            "configs/can-ur5e-emulated.toml",
+        ][..],
+        &["jog", "--config", "configs/can-ur5e-emulated.toml"][..],
+    ] {
+        let o = armkit(args);
+        assert_eq!(o.status.code(), Some(1));
+        let e = stderr(&o);
+        assert!(e.contains("feature `can`"), "{args:?}: {e}");
+    }
+}
+
+#[test]
+fn run_refuses_a_config_that_is_not_the_simulator() {
+    let o = armkit(&["run", "pick_place", "--config", "configs/mock.toml"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("backend `mock`"), "{e}");
+    assert!(e.contains("simulator only"), "{e}");
+}
+
+#[test]
+fn unimplemented_subcommands_say_so() {
+    for args in [
+        &["scan", "can", "vcan0"][..],
+        &["scan", "serial", "/dev/null", "--protocol", "feetech"][..],
+    ] {
+        let o = armkit(args);
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        assert!(stderr(&o).contains("not implemented yet"), "{args:?}");
+    }
+}
+
+#[test]
+fn bench_of_an_unknown_crate_lists_the_crates_with_one() {
+    let o = armkit(&["bench", "--crate", "robot-interface"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(e.contains("no benchmark in crate `robot-interface`"), "{e}");
+    assert!(e.contains("backend-sim, planner"), "{e}");
+}
+
+#[test]
+fn jog_moves_one_joint_through_the_safety_stack() {
+    let o = armkit(&[
+        "jog",
+        "--config",
+        "configs/mock.toml",
+        "--joint",
+        "0",
+        "--step",
+        "0.1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("before:") && out.contains("after:"), "{out}");
+    assert!(out.contains("reached true"), "{out}");
+    let o = armkit(&["jog", "--config", "configs/mock.toml", "--step", "0.5"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("jog limit"));
+    let o = armkit(&["jog", "--config", "configs/mock.toml", "--joint", "knee"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("no joint `knee`"), "{}", stderr(&o));
+}
+
+#[test]
+fn render_writes_rgb_depth_and_segmentation() {
+    let dir = temp_dir("render");
+    let out = dir.join("tabletop.png");
+    let o = armkit(&[
+        "render",
+        "--scene",
+        "tabletop",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    for f in ["tabletop.png", "tabletop_depth.png", "tabletop_seg.png"] {
+        let img = image::open(dir.join(f)).unwrap();
+        assert!(img.width() > 0 && img.height() > 0, "{f}");
+    }
+    let o = armkit(&[
+        "render",
+        "--scene",
+        "nowhere",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("shipped scenes are"));
+}
+
+fn check_report(dir: &Path) -> serde_json::Value {
+    for f in [
+        "summary.json",
+        "trajectory.csv",
+        "trajectory.png",
+        "recording.mcap",
+    ] {
+        assert!(dir.join(f).is_file(), "{f} missing from {}", dir.display());
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    for f in summary["files"].as_array().unwrap() {
+        assert!(dir.join(f.as_str().unwrap()).is_file(), "{f}");
+    }
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    assert_eq!(header[0], "time_s");
+    assert_eq!(header.len(), 7, "time and six joints: {header:?}");
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.len() > 100, "{} rows", rows.len());
+    assert!(rows.windows(2).all(|w| w[1][0] > w[0][0]), "time increases");
+    // The arm moved: some joint changed by more than a tenth of a radian.
+    let moved = (1..7).any(|j| rows.iter().any(|r| (r[j] - rows[0][j]).abs() > 0.1));
+    assert!(moved);
+    image::open(dir.join("trajectory.png")).unwrap();
+    summary
+}
+
+#[test]
+fn run_pick_place_writes_a_full_report_and_a_recording_that_reads_back_and_replays() {
+    let dir = temp_dir("pick-place");
+    let o = armkit(&[
+        "run",
+        "pick_place",
+        "--seed",
+        "1",
+        "--report",
+        dir.to_str().unwrap(),
+    ]);
+    let summary = check_report(&dir);
+    assert_eq!(summary["task"], "pick_place");
+    assert_eq!(summary["scene"], "tabletop");
+    assert_eq!(summary["seed"], 1);
+    assert_eq!(summary["backend"], "sim");
+    let success = summary["success"].as_bool().unwrap();
+    assert_eq!(o.status.code(), Some(if success { 0 } else { 2 }));
+    assert!(success, "{}", String::from_utf8_lossy(&o.stdout));
+    let steps = summary["steps"].as_array().unwrap();
+    assert!(!steps.is_empty());
+    let mut robot_time = 0.0;
+    for s in steps {
+        assert!(s["duration_s"].as_f64().unwrap() >= 0.0);
+        assert!(s["outcome"].is_string() && s["name"].is_string());
+        assert!(s["attempts"].as_u64().unwrap() >= 1);
+        let t = s["sim_seconds"].as_f64().unwrap();
+        assert!(t >= 0.0);
+        robot_time += t;
+    }
+    let total = summary["sim_seconds"].as_f64().unwrap();
+    assert!(
+        robot_time > 0.5 * total && robot_time <= total + 1e-6,
+        "{robot_time} of {total}"
+    );
+    assert!(summary["failures"].is_array());
+    // Camera PNGs at key moments: the locates and the end.
+    assert!(dir.join("final_rgb.png").is_file());
+    assert!(dir.join("final_depth.png").is_file());
+    assert!(dir.join("locate_red_rgb.png").is_file());
+
+    // The MCAP file reads back with the mcap crate, with every topic.
+    let bytes = std::fs::read(dir.join("recording.mcap")).unwrap();
+    let mut topics = std::collections::BTreeMap::<String, (String, usize)>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        assert_eq!(m.channel.message_encoding, "json");
+        let schema = m.channel.schema.as_ref().unwrap();
+        assert_eq!(schema.encoding, "jsonschema");
+        serde_json::from_slice::<serde_json::Value>(&m.data).unwrap();
+        let e = topics
+            .entry(m.channel.topic.clone())
+            .or_insert((schema.name.clone(), 0));
+        e.1 += 1;
+    }
+    for (topic, schema) in [
+        ("/joint_states", "armkit.JointState"),
+        ("/joint_commands", "armkit.JointCommand"),
+        ("/gripper", "armkit.Gripper"),
+        ("/camera/rgb", "foxglove.CompressedImage"),
+        ("/camera/depth", "foxglove.CompressedImage"),
+        ("/events", "foxglove.Log"),
+        ("/task_events", "armkit.TaskEvent"),
+    ] {
+        let (s, n) = topics.get(topic).unwrap_or_else(|| panic!("no {topic}"));
+        assert_eq!(s, schema, "{topic}");
+        assert!(*n > 0, "{topic}");
+    }
+    let summary_record = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary_record.stats.unwrap().message_count > 100);
+
+    // Replay through the mock: it runs and reports the divergence.
+    let o = armkit(&[
+        "replay",
+        dir.join("recording.mcap").to_str().unwrap(),
+        "--tolerance",
+        "10",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = String::from_utf8_lossy(&o.stdout);
+    assert!(out.contains("max divergence"), "{out}");
+    assert!(out.contains("no state diverged beyond 10"), "{out}");
+    let o = armkit(&[
+        "replay",
+        dir.join("recording.mcap").to_str().unwrap(),
+        "--tolerance",
+        "1e-9",
+    ]);
+    // The mock follows set-points exactly; the simulated arm lags them.
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(String::from_utf8_lossy(&o.stdout).contains("diverged beyond"));
+}
+
+#[test]
+fn replay_of_a_file_that_is_not_mcap_names_it() {
+    let dir = temp_dir("not-mcap");
+    std::fs::create_dir_all(&dir).unwrap();
+    let f = dir.join("x.mcap");
+    std::fs::write(&f, b"hello").unwrap();
+    let o = armkit(&["replay", f.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains(f.to_str().unwrap()));
+}
