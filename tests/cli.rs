@@ -96,14 +96,9 @@ fn run_refuses_a_config_that_is_not_the_simulator() {
 
 #[test]
 fn unimplemented_subcommands_say_so() {
-    for args in [
-        &["scan", "can", "vcan0"][..],
-        &["scan", "serial", "/dev/null", "--protocol", "feetech"][..],
-    ] {
-        let o = armkit(args);
-        assert_eq!(o.status.code(), Some(1), "{args:?}");
-        assert!(stderr(&o).contains("not implemented yet"), "{args:?}");
-    }
+    let o = armkit(&["scan", "can", "vcan0"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("not implemented yet"));
 }
 
 #[test]
@@ -298,4 +293,52 @@ fn replay_of_a_file_that_is_not_mcap_names_it() {
     let o = armkit(&["replay", f.to_str().unwrap()]);
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains(f.to_str().unwrap()));
+}
+
+#[cfg(not(feature = "serial"))]
+#[test]
+fn scan_serial_without_the_serial_backend_names_its_feature() {
+    let o = armkit(&["scan", "serial", "/dev/ttyUSB0"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("feature `serial`"), "{}", stderr(&o));
+}
+
+#[cfg(feature = "serial")]
+#[test]
+fn scan_serial_finds_the_emulated_servos_with_their_model() {
+    use armkit::serial::Protocol;
+    use armkit::serial::emulator::{Emulator, EmulatorConfig};
+    for (protocol, name, model) in [
+        (Protocol::Dynamixel, "dynamixel", 1020u16),
+        (
+            Protocol::Feetech(armkit::serial::feetech::Endian::Little),
+            "feetech",
+            777,
+        ),
+    ] {
+        let emu = Emulator::spawn(EmulatorConfig::new(protocol, model, &[1, 3])).unwrap();
+        let o = armkit(&[
+            "scan",
+            "serial",
+            emu.port_name(),
+            "--protocol",
+            name,
+            "--baud",
+            "1000000",
+            "--max-id",
+            "5",
+        ]);
+        assert!(o.status.success(), "{name}: {}", stderr(&o));
+        let out = String::from_utf8_lossy(&o.stdout);
+        let lines: Vec<&str> = out.lines().filter(|l| l.contains(" id ")).collect();
+        assert_eq!(lines.len(), 2, "{name}: {out}");
+        assert!(
+            lines[0].contains("id   1") && lines[1].contains("id   3"),
+            "{out}"
+        );
+        assert!(
+            lines.iter().all(|l| l.contains(&format!("model {model}"))),
+            "{out}"
+        );
+    }
 }

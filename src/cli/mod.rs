@@ -59,7 +59,7 @@ impl CliError {
     fn not_implemented(what: &str) -> Self {
         Self::new(format!(
             "`armkit {what}` is not implemented yet (tracked in issue 8); \
-             implemented: run, render, replay, jog, bench"
+             implemented: run, render, replay, jog, bench, scan serial"
         ))
     }
 }
@@ -214,9 +214,16 @@ pub enum ScanBus {
     Serial {
         /// The port, e.g. /dev/ttyUSB0.
         port: String,
-        /// The servo protocol.
+        /// The servo protocol (feetech: STS, little-endian).
         #[arg(long, value_enum, default_value_t = Protocol::Dynamixel)]
         protocol: Protocol,
+        /// Only this baud rate (repeatable); default: the protocol's common
+        /// rates.
+        #[arg(long)]
+        baud: Vec<u32>,
+        /// The highest id pinged.
+        #[arg(long, default_value_t = 252)]
+        max_id: u8,
     },
 }
 
@@ -257,10 +264,21 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Render(args) => render(&args).map(|_| 0),
         Command::Replay(args) => mcap::replay_command(&args),
         Command::Jog(args) => jog(&args).map(|_| 0),
-        Command::Scan { bus } => Err(CliError::not_implemented(match bus {
-            ScanBus::Can { .. } => "scan can",
-            ScanBus::Serial { .. } => "scan serial",
-        })),
+        Command::Scan { bus } => match bus {
+            ScanBus::Can { .. } => Err(CliError::not_implemented("scan can")),
+            ScanBus::Serial {
+                port,
+                protocol,
+                baud,
+                max_id,
+            } => scan_serial(&port, protocol, &baud, max_id).map(|found| {
+                if found.is_empty() {
+                    EXIT_TASK_FAILED
+                } else {
+                    0
+                }
+            }),
+        },
         Command::Bench(args) => bench(&args).map(|_| 0),
     }
 }
@@ -743,5 +761,109 @@ mod tests {
         assert!(e.message.contains("not implemented yet"));
         let e = check_task("x").unwrap_err();
         assert!(e.message.contains("dishwashing, pick_place"));
+    }
+}
+
+/// A servo that answered a scan.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FoundServo {
+    /// The baud rate it answered at.
+    pub baud: u32,
+    /// Its id.
+    pub id: u8,
+    /// Its model number, when it could be read.
+    pub model: Option<u16>,
+    /// Its firmware version, when it could be read.
+    pub firmware: Option<String>,
+}
+
+/// `armkit scan serial`: pings ids `0..=max_id` at each baud rate and reads
+/// each answering servo's model and firmware. Prints what it finds; an
+/// empty result means nothing answered.
+///
+/// # Errors
+/// A port that cannot be opened, naming it; a build without the `serial`
+/// feature, naming the feature.
+pub fn scan_serial(
+    port: &str,
+    protocol: Protocol,
+    bauds: &[u32],
+    max_id: u8,
+) -> Result<Vec<FoundServo>, CliError> {
+    #[cfg(feature = "serial")]
+    {
+        use crate::serial::{BusConfig, Register, SerialTransport, ServoBus};
+        let (proto, common, model_reg, firmware_reg): (_, &[u32], _, _) = match protocol {
+            Protocol::Dynamixel => (
+                crate::serial::Protocol::Dynamixel,
+                &[
+                    57_600, 1_000_000, 115_200, 2_000_000, 3_000_000, 4_000_000, 9_600,
+                ],
+                crate::serial::dynamixel::xseries::MODEL_NUMBER,
+                Register::new("firmware version", 6, 1),
+            ),
+            Protocol::Feetech => (
+                crate::serial::Protocol::Feetech(crate::serial::feetech::Endian::Little),
+                &[
+                    1_000_000, 500_000, 250_000, 128_000, 115_200, 57_600, 38_400,
+                ],
+                crate::serial::feetech::sts3215::MODEL_NUMBER,
+                // Main and secondary firmware version, bytes 0 and 1.
+                Register::new("firmware version", 0, 2),
+            ),
+        };
+        let bauds = if bauds.is_empty() { common } else { bauds };
+        let mut found = Vec::new();
+        for &baud in bauds {
+            let transport = SerialTransport::open(port, baud)?;
+            let mut bus = ServoBus::new(
+                Box::new(transport),
+                proto,
+                BusConfig {
+                    timeout: std::time::Duration::from_millis(15),
+                    retries: 0,
+                },
+            );
+            let mut at_baud = 0;
+            for id in 0..=max_id {
+                let Ok(info) = bus.ping(id) else { continue };
+                let model = info.model.or_else(|| {
+                    bus.read_value(id, model_reg)
+                        .ok()
+                        .and_then(|m| u16::try_from(m).ok())
+                });
+                let firmware = info.firmware.map(|f| f.to_string()).or_else(|| {
+                    bus.read(id, firmware_reg)
+                        .ok()
+                        .map(|b| b.iter().map(u8::to_string).collect::<Vec<_>>().join("."))
+                });
+                println!(
+                    "{port} @ {baud} baud: id {id:>3}  model {}  firmware {}",
+                    model.map_or("?".into(), |m| m.to_string()),
+                    firmware.as_deref().unwrap_or("?")
+                );
+                at_baud += 1;
+                found.push(FoundServo {
+                    baud,
+                    id,
+                    model,
+                    firmware,
+                });
+            }
+            eprintln!("{port} @ {baud} baud: {at_baud} servo(s) answered ids 0..={max_id}");
+        }
+        if found.is_empty() {
+            println!("no servo answered on {port}");
+        }
+        Ok(found)
+    }
+    #[cfg(not(feature = "serial"))]
+    {
+        let _ = (port, protocol, bauds, max_id);
+        Err(CliError::new(
+            "`armkit scan serial` needs the serial backend, which is not compiled into this \
+             build: enable armkit's cargo feature `serial` (e.g. `cargo run --features serial \
+             --bin armkit -- scan serial PORT`)",
+        ))
     }
 }
