@@ -11,14 +11,12 @@ use std::sync::Arc;
 
 use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use perception::{Detection, Detector, ObjectClass};
-use robot_interface::safety::SafetyBuilder;
 use robot_interface::{GripperCommand, Result, RobotError, RobotInterface};
 use scheduler::arm::{ArmContext, CheckHolding, Locate, Release, Retreat, Sequence, down, home};
 use scheduler::{RetryPolicy, Skill, SkillError, Step, Task, Transition};
 
-use super::{ScenarioRun, run_and_judge, ur5e_context};
-use crate::sim::scene::{FixtureSpec, SceneSpec};
-use crate::sim::{SimConfig, SimRobot};
+use super::{ScenarioOptions, ScenarioRun, run_and_judge, set_up, ur5e_context};
+use crate::sim::scene::FixtureSpec;
 
 /// The scoop, as the tool description gives it (assets/scenes/cat_litter.toml).
 /// Its tool frame is the centre of the blade's top face, x toward the open
@@ -496,16 +494,19 @@ impl<R: RobotInterface> Skill<Arm<R>> for ReturnScoop {
 /// # Errors
 /// Set-up errors (scene, URDF); task failures are in the returned run.
 pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
-    let scene = SceneSpec::load("cat_litter")?;
-    let sim = SimRobot::from_scene(
-        scene.clone(),
-        &SimConfig {
-            seed,
-            ..SimConfig::default()
-        },
-    )?;
-    let robot = SafetyBuilder::new(sim).build();
-    robot.connect().await?;
+    cat_litter_with(ScenarioOptions {
+        seed,
+        ..ScenarioOptions::default()
+    })
+    .await
+}
+
+/// [`cat_litter`] with a scene, pacing and an event sink of the caller's.
+///
+/// # Errors
+/// As [`cat_litter`].
+pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun> {
+    let (scene, robot) = set_up("cat_litter", &options).await?;
     let detector = Detector::new(vec![
         // Brown, and only moderately saturated: the orange scoop's shaded
         // faces are as dark, but far more saturated.
@@ -634,6 +635,7 @@ pub async fn cat_litter(seed: Option<u64>) -> Result<ScenarioRun> {
         &mut ctx,
         &task,
         std::time::Duration::from_millis(500),
+        options.on_event.take(),
         verdict,
     )
     .await)
