@@ -123,6 +123,22 @@ async fn set_up(
     Ok((scene, robot))
 }
 
+/// The fixture `name` of a scene (the workcell's layout), or a
+/// configuration error naming the scene and the fixture.
+fn scene_fixture(scene: &SceneSpec, name: &str) -> Result<crate::sim::scene::FixtureSpec> {
+    scene
+        .fixtures
+        .iter()
+        .find(|f| f.name == name)
+        .cloned()
+        .ok_or_else(|| {
+            RobotError::config(
+                format!("{} scene", scene.name),
+                format!("no fixture `{name}`"),
+            )
+        })
+}
+
 /// The outcome of one scenario run.
 #[derive(Debug, Clone)]
 pub struct ScenarioRun {
@@ -454,16 +470,8 @@ pub async fn dishwashing_with(mut options: ScenarioOptions) -> Result<ScenarioRu
             .round(),
     ]);
     let mut ctx = ur5e_context(robot, &scene, detector)?;
-    let fixture = |name: &str| {
-        scene
-            .fixtures
-            .iter()
-            .find(|f| f.name == name)
-            .cloned()
-            .ok_or_else(|| RobotError::config("dishwashing scene", format!("no fixture `{name}`")))
-    };
-    let sink = fixture("sink")?;
-    let rack = fixture("rack")?;
+    let sink = scene_fixture(&scene, "sink")?;
+    let rack = scene_fixture(&scene, "rack")?;
     // Wash 12 cm above the sink's floor; three slots along the rack.
     let s = sink.pose.xyz;
     ctx.named_poses

@@ -15,7 +15,7 @@ use robot_interface::{GripperCommand, Result, RobotError, RobotInterface};
 use scheduler::arm::{ArmContext, CheckHolding, Locate, Release, Retreat, Sequence, down, home};
 use scheduler::{RetryPolicy, Skill, SkillError, Step, Task, Transition};
 
-use super::{ScenarioOptions, ScenarioRun, run_and_judge, set_up, ur5e_context};
+use super::{ScenarioOptions, ScenarioRun, run_and_judge, scene_fixture, set_up, ur5e_context};
 use crate::sim::scene::FixtureSpec;
 
 /// The scoop, as the tool description gives it (assets/scenes/cat_litter.toml).
@@ -516,16 +516,8 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
         ObjectClass::new("scoop", [10.0, 0.7, 0.3], [40.0, 1.0, 1.0]).with_size(0.04, 0.2),
     ]);
     let mut ctx = ur5e_context(robot, &scene, detector)?;
-    let fixture = |name: &str| {
-        scene
-            .fixtures
-            .iter()
-            .find(|f| f.name == name)
-            .cloned()
-            .ok_or_else(|| RobotError::config("cat_litter scene", format!("no fixture `{name}`")))
-    };
-    let litter = LitterBox::from_fixture(&fixture("litter_box")?);
-    let bin = fixture("bin")?;
+    let litter = LitterBox::from_fixture(&scene_fixture(&scene, "litter_box")?);
+    let bin = scene_fixture(&scene, "bin")?;
     // Clumps already in the bin are done.
     let (lo, hi) = bin.parts().1;
     let p = bin.pose.isometry();
