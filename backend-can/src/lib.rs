@@ -12,6 +12,7 @@
 //! | [`transport`] | the [`CanPort`] trait; [`VirtualBus`]; `SocketCanPort` (Linux) | async |
 //! | [`master`] | CANopen master: SDO client, NMT, SYNC/RPDO out, TPDO/heartbeat/EMCY in | async |
 //! | [`arm`] | [`CanArm`], [`MitArm`]: [`RobotInterface`] | async |
+//! | [`scan`] | which CANopen nodes and MIT motors are on a bus ([`Scanner`](scan::Scanner) core, [`scan()`](scan::scan) on a port) | none / async |
 //! | [`emulator`] | a CiA 402 drive and an MIT motor, on any port | async |
 //! | [`config`] | the `[can]` section of an armkit config file | none |
 //!
@@ -73,6 +74,7 @@ pub mod emulator;
 mod frame;
 pub mod master;
 pub mod mit;
+pub mod scan;
 pub mod transport;
 
 pub use frame::{CanFrame, FrameError};

@@ -832,6 +832,8 @@ fn drive_config(a: &Axis, q0: f64, margin: f64) -> DriveConfig {
         // 0.2 rad (or 20 mm) of lag faults the drive in CSP.
         following_error_window: (0.2 * cpu).min(f64::from(u32::MAX)) as u32,
         initial_position: a.units.to_counts(q0).unwrap_or(0),
+        // Off until bring-up writes the configured time to 0x1017.
+        heartbeat_ms: 0,
     }
 }
 

@@ -37,11 +37,15 @@ pub struct DriveConfig {
     pub following_error_window: u32,
     /// Position at power-up, counts.
     pub initial_position: i32,
+    /// Producer heartbeat time at power-up (0x1017), ms; 0 = off. A real
+    /// drive powers up with the value stored in its non-volatile memory.
+    pub heartbeat_ms: u16,
 }
 
 impl DriveConfig {
     /// A drive at `node` with generous defaults: 1e6 counts/s, 1e7
-    /// counts/s², a 50 000-count following error window, at position 0.
+    /// counts/s², a 50 000-count following error window, at position 0,
+    /// heartbeat off.
     pub fn new(node: u8) -> Self {
         Self {
             node,
@@ -49,6 +53,7 @@ impl DriveConfig {
             max_acceleration: 1.0e7,
             following_error_window: 50_000,
             initial_position: 0,
+            heartbeat_ms: 0,
         }
     }
 }
@@ -591,7 +596,7 @@ impl Cia402Drive {
             following_window: config.following_error_window,
             max_torque: 1000,
             quick_stop_option: 2,
-            heartbeat_ms: 0,
+            heartbeat_ms: config.heartbeat_ms,
             error_register: 0,
             pp_target: None,
             set_point_ack: false,
