@@ -70,4 +70,7 @@ scenarios!(
     stray_frames_are_ignored_and_counted,
     a_silent_bus_ends_in_a_timeout_naming_the_node,
     the_mit_arm_comes_up_moves_and_reports_faults,
+    a_scan_finds_every_drive_and_motor_with_their_identity,
+    a_scan_of_an_empty_bus_finds_nothing_and_ends_in_bounded_time,
+    a_node_with_malformed_sdo_replies_is_reported_not_a_panic,
 );

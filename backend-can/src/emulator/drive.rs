@@ -23,6 +23,13 @@ const BAD_STATE: u32 = 0x0800_0022;
 pub const DEVICE_TYPE: u32 = 0x0002_0192;
 /// The vendor id in 0x1018:01 (unassigned; marks the emulator).
 pub const VENDOR_ID: u32 = 0x00A1_4B17;
+/// The product code in 0x1018:02.
+pub const PRODUCT_CODE: u32 = 0x402;
+/// The revision number in 0x1018:03. The serial number (0x1018:04) is the
+/// node id.
+pub const REVISION: u32 = 1;
+/// The manufacturer device name in 0x1008.
+pub const DEVICE_NAME: &str = "armkit emulated CiA 402 drive";
 
 /// A drive's own parameters, in drive units (counts).
 #[derive(Debug, Clone, PartialEq)]
@@ -340,13 +347,13 @@ impl ObjectDictionary for Od {
         match addr.index {
             0x1000 => sub0(DEVICE_TYPE.to_le_bytes().to_vec()),
             0x1001 => sub0(vec![self.error_register]),
-            0x1008 => sub0(b"armkit emulated CiA 402 drive".to_vec()),
+            0x1008 => sub0(DEVICE_NAME.as_bytes().to_vec()),
             0x1017 => sub0(self.heartbeat_ms.to_le_bytes().to_vec()),
             0x1018 => match addr.sub {
                 0 => Ok(vec![4]),
                 1 => Ok(VENDOR_ID.to_le_bytes().to_vec()),
-                2 => Ok(0x402u32.to_le_bytes().to_vec()),
-                3 => Ok(1u32.to_le_bytes().to_vec()),
+                2 => Ok(PRODUCT_CODE.to_le_bytes().to_vec()),
+                3 => Ok(REVISION.to_le_bytes().to_vec()),
                 4 => Ok(u32::from(self.node).to_le_bytes().to_vec()),
                 _ => Err(NO_SUB),
             },

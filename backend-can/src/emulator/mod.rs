@@ -13,7 +13,10 @@ mod motor;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
 
-pub use drive::{Cia402Drive, DriveConfig, InjectedFault};
+pub use drive::{
+    Cia402Drive, DEVICE_NAME, DEVICE_TYPE, DriveConfig, InjectedFault, PRODUCT_CODE, REVISION,
+    VENDOR_ID,
+};
 pub use motor::{MitMotor, MotorConfig};
 
 use crate::frame::CanFrame;

@@ -176,7 +176,8 @@ impl fmt::Display for ScanReport {
             writeln!(f, "CANopen nodes on {}: {}", self.bus, self.nodes.len())?;
             writeln!(
                 f,
-                "  node  NMT              SDO  device type           vendor      product     revision    serial      name"
+                "  {:>4}  {:<15}  {:<3}  {:<20}  {:<10}  {:<10}  {:<10}  {:<10}  name",
+                "node", "NMT", "SDO", "device type", "vendor", "product", "revision", "serial"
             )?;
             for n in &self.nodes {
                 let device = match (n.device_type, n.profile()) {
@@ -210,7 +211,8 @@ impl fmt::Display for ScanReport {
             )?;
             writeln!(
                 f,
-                "    id  reply  layout             position      velocity      torque  state           temperature"
+                "  {:>4}  {:<5}  {:<19}  {:>12}  {:>12}  {:>10}  {:<15}  temperature",
+                "id", "reply", "layout", "position", "velocity", "torque", "state"
             )?;
             for m in &self.motors {
                 let layout = if m.family_inferred {
@@ -230,7 +232,7 @@ impl fmt::Display for ScanReport {
                 };
                 writeln!(
                     f,
-                    "  0x{:02X}  0x{:03X}  {:<17}  {:>8.3} rad  {:>12}  {:>10}  {:<14}  {}",
+                    "  {:>4}  0x{:03X}  {:<19}  {:>8.3} rad  {:>12}  {:>10}  {:<15}  {}",
                     m.id,
                     m.reply_id,
                     layout,

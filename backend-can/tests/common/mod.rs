@@ -16,6 +16,9 @@ use robot_interface::{
     ErrorKind, GripperCommand, JointPositions, Mode, MotionOptions, RobotInterface,
 };
 
+mod scan;
+pub use scan::*;
+
 /// Where a scenario runs.
 #[derive(Debug, Clone)]
 pub enum Medium {
