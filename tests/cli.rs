@@ -85,11 +85,111 @@ fn run_refuses_a_config_that_is_not_the_simulator() {
     assert!(e.contains("simulator only"), "{e}");
 }
 
+#[cfg(feature = "can")]
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+// Default features: `cargo test -p armkit --test cli` runs this; the
+// `can` tests below run under `--features can` or `--all-features`.
+#[cfg(not(feature = "can"))]
 #[test]
-fn unimplemented_subcommands_say_so() {
-    let o = armkit(&["scan", "can", "vcan0"]);
+fn scan_can_without_the_can_backend_names_its_feature() {
+    let o = armkit(&["scan", "can", "can0"]);
     assert_eq!(o.status.code(), Some(1));
-    assert!(stderr(&o).contains("not implemented yet"));
+    assert!(stderr(&o).contains("feature `can`"), "{}", stderr(&o));
+}
+
+#[cfg(feature = "can")]
+#[test]
+fn scan_can_of_a_missing_interface_names_it() {
+    let o = armkit(&["scan", "can", "armkit_nope0"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("CAN interface `armkit_nope0` cannot be opened"),
+        "{e}"
+    );
+    assert!(e.contains("ip link show armkit_nope0"), "{e}");
+    // The in-process bus is empty without a config to emulate.
+    let o = armkit(&["scan", "can", "virtual"]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--config FILE"), "{}", stderr(&o));
+}
+
+#[cfg(feature = "can")]
+#[test]
+fn scan_can_virtual_lists_the_emulated_drives_and_motors() {
+    let o = armkit(&[
+        "scan",
+        "can",
+        "virtual",
+        "--config",
+        "configs/can-ur5e-emulated.toml",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("CANopen nodes on virtual: 7"), "{out}");
+    // Six joints and the gripper, each with its identity: serial = node id.
+    let rows: Vec<&str> = out
+        .lines()
+        .filter(|l| l.contains("armkit emulated CiA 402 drive"))
+        .collect();
+    assert_eq!(rows.len(), 7, "{out}");
+    for (i, row) in rows.iter().enumerate() {
+        let node = i + 1;
+        assert!(
+            row.trim_start().starts_with(&format!("{node} "))
+                && row.contains("0x00020192 (CiA 402)")
+                && row.contains(&format!("0x{node:08X}  armkit")),
+            "{out}"
+        );
+    }
+    assert!(!out.contains("MIT motors"), "{out}");
+
+    let o = armkit(&[
+        "scan",
+        "can",
+        "virtual",
+        "--config",
+        "configs/can-mit6-emulated.toml",
+        "--mit-model",
+        "DM8009",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("MIT motors on virtual: 6"), "{out}");
+    for id in 1..=6 {
+        assert!(
+            out.lines()
+                .any(|l| l.trim_start().starts_with(&format!("{id}  0x01{id}"))
+                    && l.contains("disabled")),
+            "motor {id}: {out}"
+        );
+    }
+    assert!(!out.contains("CANopen nodes"), "{out}");
+}
+
+#[cfg(feature = "can")]
+#[test]
+fn scan_can_with_nothing_answering_exits_0_and_says_so() {
+    // The MIT arm's motors, but no MIT id probed: nothing can answer.
+    let o = armkit(&[
+        "scan",
+        "can",
+        "virtual",
+        "--config",
+        "configs/can-mit6-emulated.toml",
+        "--mit-ids",
+        "none",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(
+        out.starts_with("no CANopen node or MIT motor answered on virtual"),
+        "{out}"
+    );
+    assert!(out.contains("MIT ids none"), "{out}");
 }
 
 #[test]

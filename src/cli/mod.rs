@@ -14,7 +14,13 @@
 //!   small step, through the safety stack.
 //! - `armkit bench`: runs every crate's benchmark from the source tree and
 //!   prints one table.
-//! - `armkit scan can|serial`: not implemented yet; it says so.
+//! - `armkit scan can IFACE` (feature `can`): lists the CANopen nodes
+//!   (heartbeat state, device type, identity 0x1018, name 0x1008) and MIT
+//!   motors on a SocketCAN interface, or on `virtual`, an in-process bus
+//!   holding a config's emulated devices (`--config FILE`). The MIT probe
+//!   is the disable frame: it leaves every MIT motor it reaches disabled.
+//! - `armkit scan serial PORT` (feature `serial`): pings Dynamixel or
+//!   Feetech servo ids at the common baud rates.
 //!
 //! Exit codes: 0 success, 1 an error (bad arguments, files, set-up), 2 the
 //! task ran and failed (or a replay diverged beyond its tolerance).
@@ -54,13 +60,6 @@ impl CliError {
             message: message.into(),
             code: EXIT_ERROR,
         }
-    }
-
-    fn not_implemented(what: &str) -> Self {
-        Self::new(format!(
-            "`armkit {what}` is not implemented yet (tracked in issue 8); \
-             implemented: run, render, replay, jog, bench, scan serial"
-        ))
     }
 }
 
@@ -103,8 +102,7 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Read the state and move one joint by a small step (safety stack on).
     Jog(JogArgs),
-    /// List the devices on a CAN interface or a serial port (not
-    /// implemented yet).
+    /// List the devices on a CAN interface or a serial port.
     Scan {
         /// What to scan.
         #[command(subcommand)]
@@ -205,11 +203,16 @@ pub const BENCH_CRATES: [&str; 5] = [
 /// `armkit scan`'s buses.
 #[derive(Debug, Subcommand)]
 pub enum ScanBus {
-    /// CANopen nodes (heartbeats, 0x1018 identity) and MIT motors.
-    Can {
-        /// The interface, e.g. can0.
-        iface: String,
-    },
+    /// CANopen nodes and MIT motors on a CAN interface.
+    ///
+    /// CANopen nodes are heard by their heartbeats and found by an SDO read
+    /// of 0x1000 sent to every node id, then read for their identity
+    /// (0x1018) and name (0x1008); the scan changes no node's state. MIT
+    /// motors are probed with the disable frame, which each answers with
+    /// its state: it leaves every MIT motor it reaches disabled, so support
+    /// the arm first (or give `--mit-ids none`). Exits 0 when nothing
+    /// answers.
+    Can(ScanCanArgs),
     /// Dynamixel or Feetech servos at the common baud rates.
     Serial {
         /// The port, e.g. /dev/ttyUSB0.
@@ -225,6 +228,36 @@ pub enum ScanBus {
         #[arg(long, default_value_t = 252)]
         max_id: u8,
     },
+}
+
+/// `armkit scan can`.
+#[derive(Debug, clap::Args)]
+pub struct ScanCanArgs {
+    /// The SocketCAN interface, e.g. can0; or `virtual`, an in-process bus
+    /// with the emulated devices of `--config`.
+    pub iface: String,
+    /// How long to listen for heartbeats, ms.
+    #[arg(long, default_value_t = 1200, value_name = "MS")]
+    pub listen_ms: u64,
+    /// How long to wait for each SDO reply, ms.
+    #[arg(long, default_value_t = 100, value_name = "MS")]
+    pub sdo_timeout_ms: u64,
+    /// The MIT command ids probed with the disable frame, e.g. `1-16`,
+    /// `1-6,0x20`, or `none`. A probed motor that was enabled is disabled.
+    #[arg(long, default_value = "1-16", value_name = "IDS")]
+    pub mit_ids: String,
+    /// How long to wait for each MIT motor's reply, ms.
+    #[arg(long, default_value_t = 50, value_name = "MS")]
+    pub mit_timeout_ms: u64,
+    /// The MIT motors' model (DM4310, DM4340, DM8009, AK80-9): decodes
+    /// velocity and torque with its ranges. Default: position only, reply
+    /// layout inferred.
+    #[arg(long, value_name = "MODEL")]
+    pub mit_model: Option<String>,
+    /// With `virtual`: a config file whose `[can]` section has a
+    /// `[can.emulator]`; its emulated drives or motors are put on the bus.
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
 }
 
 /// Serial servo protocols.
@@ -265,7 +298,8 @@ pub fn execute(cli: Cli) -> Result<i32, CliError> {
         Command::Replay(args) => mcap::replay_command(&args),
         Command::Jog(args) => jog(&args).map(|_| 0),
         Command::Scan { bus } => match bus {
-            ScanBus::Can { .. } => Err(CliError::not_implemented("scan can")),
+            // Nothing answering is a result, not a failure: exit 0.
+            ScanBus::Can(args) => scan_can(&args).map(|_| 0),
             ScanBus::Serial {
                 port,
                 protocol,
@@ -754,6 +788,17 @@ mod tests {
         assert_eq!(f[2].value, 7.4);
     }
 
+    #[cfg(feature = "can")]
+    #[test]
+    fn mit_id_lists_take_ranges_hex_and_none() {
+        assert_eq!(parse_mit_ids("1-3,0x10, 7").unwrap(), vec![1, 2, 3, 16, 7]);
+        assert_eq!(parse_mit_ids("none").unwrap(), Vec::<u16>::new());
+        for bad in ["3-1", "x", "1-", "1,,2"] {
+            let e = parse_mit_ids(bad).unwrap_err();
+            assert!(e.message.contains("--mit-ids"), "{bad}: {e}");
+        }
+    }
+
     #[test]
     fn a_task_name_is_checked_before_anything_runs() {
         assert!(check_task("pick_place").is_ok());
@@ -865,4 +910,213 @@ pub fn scan_serial(
              --bin armkit -- scan serial PORT`)",
         ))
     }
+}
+
+/// `armkit scan can`: scans a SocketCAN interface (or `virtual` with a
+/// config's emulated devices) with [`can::scan`](crate::can::scan) and
+/// prints the table; with nothing on the bus it prints "no CANopen node or
+/// MIT motor answered on IFACE".
+///
+/// # Errors
+/// Bad options (naming them), an interface that cannot be opened (naming
+/// it), a config that cannot be used for `virtual`, a port that fails
+/// mid-scan; a build without the `can` feature, naming the feature.
+#[cfg(feature = "can")]
+pub fn scan_can(args: &ScanCanArgs) -> Result<crate::can::scan::ScanReport, CliError> {
+    use std::time::Duration;
+
+    use crate::can::scan::{ScanOptions, scan};
+
+    let mit_model = match &args.mit_model {
+        None => None,
+        Some(name) => Some(crate::can::mit::MitModel::from_name(name).ok_or_else(|| {
+            CliError::new(format!(
+                "--mit-model `{name}` is not a known MIT model; expected one of: {}",
+                crate::can::mit::MitModel::ALL.map(|m| m.name()).join(", ")
+            ))
+        })?),
+    };
+    let options = ScanOptions {
+        listen: Duration::from_millis(args.listen_ms),
+        sdo_timeout: Duration::from_millis(args.sdo_timeout_ms),
+        mit_ids: parse_mit_ids(&args.mit_ids)?,
+        mit_timeout: Duration::from_millis(args.mit_timeout_ms),
+        mit_model,
+        ..ScanOptions::default()
+    }
+    .checked()
+    .map_err(|e| CliError::new(e.to_string()))?;
+    let virtual_bus = args.iface == "virtual";
+    let config = match (&args.config, virtual_bus) {
+        (Some(c), true) => Some(c),
+        (None, false) => None,
+        (None, true) => {
+            return Err(CliError::new(
+                "`virtual` is an in-process bus with nothing on it: give `--config FILE` with a \
+                 [can.emulator] section (e.g. configs/can-ur5e-emulated.toml) to put that \
+                 config's emulated devices on it",
+            ));
+        }
+        (Some(c), false) => {
+            return Err(CliError::new(format!(
+                "--config {} puts emulated devices on the bus and works with `virtual` only, \
+                 not with interface `{}`",
+                c.display(),
+                args.iface
+            )));
+        }
+    };
+    // The in-process bus runs on a paused clock: the scan's waits cost no
+    // wall-clock time there. A real interface needs the real clock.
+    let rt = runtime(virtual_bus)?;
+    let mut report = rt.block_on(async {
+        let result = match config {
+            Some(path) => {
+                let bus = crate::can::VirtualBus::new("virtual");
+                let _devices = spawn_emulated(path, &bus)?;
+                // Let them boot before the scan listens.
+                tokio::time::sleep(Duration::from_millis(100)).await;
+                scan(&bus.endpoint(), options).await
+            }
+            None => {
+                let port = open_can(&args.iface)?;
+                scan(&port, options).await
+            }
+        };
+        result.map_err(|e| CliError::new(e.to_string()))
+    })?;
+    report.bus = args.iface.clone();
+    println!("{report}");
+    Ok(report)
+}
+
+/// `armkit scan can` without the `can` feature: says which feature to
+/// enable.
+///
+/// # Errors
+/// Always.
+#[cfg(not(feature = "can"))]
+pub fn scan_can(args: &ScanCanArgs) -> Result<(), CliError> {
+    let _ = args;
+    Err(CliError::new(
+        "`armkit scan can` needs the CAN backend, which is not compiled into this build: \
+         enable armkit's cargo feature `can` (e.g. `cargo run --features can --bin armkit -- \
+         scan can can0`)",
+    ))
+}
+
+#[cfg(all(feature = "can", target_os = "linux"))]
+fn open_can(iface: &str) -> Result<crate::can::transport::SocketCanPort, CliError> {
+    crate::can::transport::SocketCanPort::open(iface).map_err(|e| {
+        CliError::new(format!(
+            "{e}; check that it exists and is up (`ip link show {iface}`)"
+        ))
+    })
+}
+
+#[cfg(all(feature = "can", not(target_os = "linux")))]
+fn open_can(iface: &str) -> Result<crate::can::VirtualEndpoint, CliError> {
+    Err(CliError::new(format!(
+        "CAN interface `{iface}` cannot be opened: SocketCAN is only available on Linux; \
+         use `virtual` with --config"
+    )))
+}
+
+/// The running emulated devices of a config file's `[can.emulator]`.
+#[cfg(feature = "can")]
+type EmulatedDevices = (
+    Vec<crate::can::emulator::DriveHandle>,
+    Vec<crate::can::emulator::MotorHandle>,
+);
+
+/// Spawns on `bus` the emulated devices the config at `path` describes, as
+/// its arm's `connect()` would (one per joint, plus the gripper axis).
+#[cfg(feature = "can")]
+fn spawn_emulated(path: &Path, bus: &crate::can::VirtualBus) -> Result<EmulatedDevices, CliError> {
+    use crate::can::emulator::{Cia402Drive, MitMotor, spawn_drive, spawn_motor};
+    use crate::can::{BusSpec, CanArm, CanSettings, MitArm, Protocol};
+
+    let shown = path.display();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| CliError::new(format!("cannot read config file {shown}: {e}")))?;
+    let file: toml::Table = toml::from_str(&text)
+        .map_err(|e| CliError::new(format!("malformed config {shown}: {e}")))?;
+    let Some(can) = file.get("can").and_then(toml::Value::as_table) else {
+        return Err(CliError::new(format!(
+            "config {shown} has no [can] section: nothing to emulate"
+        )));
+    };
+    let settings = CanSettings::from_toml(can, path.parent().unwrap_or(Path::new(".")))?;
+    let Some(emulator) = settings.emulator else {
+        return Err(CliError::new(format!(
+            "config {shown} has no [can.emulator] section: it describes real devices, which \
+             `virtual` cannot reach; scan their interface instead (`armkit scan can {}`)",
+            settings.interface
+        )));
+    };
+    let spec = BusSpec::Virtual(bus.clone());
+    let port = || -> Arc<dyn crate::can::CanPort> { Arc::new(bus.endpoint()) };
+    Ok(match settings.protocol {
+        Protocol::Cia402 => {
+            let arm = CanArm::new(settings, spec)?;
+            let drives = arm
+                .emulated_drive_configs()
+                .into_iter()
+                .map(|c| spawn_drive(port(), Cia402Drive::new(c), emulator.tick))
+                .collect();
+            (drives, Vec::new())
+        }
+        Protocol::Mit => {
+            let arm = MitArm::new(settings, spec)?;
+            let motors = arm
+                .emulated_motor_configs()
+                .into_iter()
+                .map(|c| spawn_motor(port(), MitMotor::new(c), emulator.tick))
+                .collect();
+            (Vec::new(), motors)
+        }
+    })
+}
+
+/// Parses `--mit-ids`: `none`, or comma-separated ids and `a-b` ranges,
+/// decimal or `0x` hex.
+///
+/// # Errors
+/// A message naming the part that is not an id or range.
+#[cfg(feature = "can")]
+pub fn parse_mit_ids(text: &str) -> Result<Vec<u16>, CliError> {
+    let text = text.trim();
+    if text.eq_ignore_ascii_case("none") || text.is_empty() {
+        return Ok(Vec::new());
+    }
+    let bad = |part: &str| {
+        CliError::new(format!(
+            "--mit-ids: `{part}` is not an id or a range; expected e.g. `1-16`, `1-6,0x20` or \
+             `none`"
+        ))
+    };
+    let num = |p: &str| -> Option<u16> {
+        let p = p.trim();
+        match p.strip_prefix("0x").or_else(|| p.strip_prefix("0X")) {
+            Some(h) => u16::from_str_radix(h, 16).ok(),
+            None => p.parse().ok(),
+        }
+    };
+    let mut ids = Vec::new();
+    for part in text.split(',') {
+        match part.split_once('-') {
+            Some((a, b)) => {
+                let (a, b) = (
+                    num(a).ok_or_else(|| bad(part))?,
+                    num(b).ok_or_else(|| bad(part))?,
+                );
+                if a > b {
+                    return Err(bad(part));
+                }
+                ids.extend(a..=b);
+            }
+            None => ids.push(num(part).ok_or_else(|| bad(part))?),
+        }
+    }
+    Ok(ids)
 }
