@@ -11,8 +11,9 @@
 //!   at once, so nodes with heartbeat off are found too. Each node that
 //!   answers is then read: identity 0x1018:01..04 (vendor, product,
 //!   revision, serial) and device name 0x1008. These are reads only: the
-//!   scan sends no NMT command, no SYNC and no download, so it changes no
-//!   node's state.
+//!   scan sends no NMT command, no SYNC and no download (only SDO aborts of
+//!   its own unanswered reads, to nodes it heard), so it changes no node's
+//!   state.
 //! - **MIT motors** (Damiao, CubeMars) are probed one command id at a time
 //!   with the disable frame `FF FF FF FF FF FF FF FD`, which every MIT
 //!   motor answers with its state (position, error, temperatures) on its
@@ -26,10 +27,11 @@
 //! MIT probes go to CAN ids 1..=0x7F only ([`MIT_MAX_PROBE_ID`]): CANopen's
 //! predefined connection set uses 0x000 (NMT) and 0x080 (SYNC) up, nothing
 //! in 0x001..=0x07F (protocols.md, CiA 301), so no CANopen node receives
-//! them. The SDO requests go to 0x601..=0x67F: an MIT motor whose command id
-//! were in that range would take a request for a command (one with full
-//! negative feed-forward torque), so keep MIT command ids below 0x600, as
-//! vendors' defaults are, or narrow [`ScanOptions::nodes`].
+//! them. The SDO requests go to 0x601..=0x67F: an enabled MIT motor whose
+//! command id were in that range would take each request for a command
+//! (with kp = kd = 0 and full negative feed-forward torque: an upload
+//! request's bytes 6-7 are zero). If a motor's command id is in that range,
+//! leave its node id out of [`ScanOptions::nodes`].
 //!
 //! # Example
 //!
