@@ -274,7 +274,7 @@ async fn run_and_judge(
     if let Ok(f) = ctx.robot.get_camera_image().await {
         ctx.snapshots.push(("final".into(), f));
     }
-    let snapshots = std::mem::take(&mut ctx.snapshots);
+    let snapshots = numbered(std::mem::take(&mut ctx.snapshots));
     let recorder = ctx.robot.get_ref().get_ref();
     let sim = recorder.get_ref();
     sim.step_for(settle);
@@ -293,6 +293,22 @@ async fn run_and_judge(
         joint_names: sim.model().joints.iter().map(|j| j.name.clone()).collect(),
         recording,
     }
+}
+
+/// Snapshot names made unique in order of capture: a name taken more than
+/// once (a step retried, a loop over several passes) gets `_2`, `_3`, ...
+/// from its second capture on, so no file overwrites another.
+fn numbered<T>(snapshots: Vec<(String, T)>) -> Vec<(String, T)> {
+    let mut seen: HashMap<String, usize> = HashMap::new();
+    snapshots
+        .into_iter()
+        .map(|(name, frame)| {
+            let n = seen.entry(name.clone()).or_insert(0);
+            *n += 1;
+            let name = if *n == 1 { name } else { format!("{name}_{n}") };
+            (name, frame)
+        })
+        .collect()
 }
 
 /// Prints a run's steps and outcome for the scenario examples, and writes
@@ -571,4 +587,19 @@ pub async fn dishwashing_with(mut options: ScenarioOptions) -> Result<ScenarioRu
         verdict,
     )
     .await)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn repeated_snapshot_names_are_numbered_in_order() {
+        let shots = ["locate", "final", "locate", "locate"]
+            .iter()
+            .map(|n| ((*n).to_string(), ()))
+            .collect();
+        let names: Vec<String> = numbered(shots).into_iter().map(|(n, _)| n).collect();
+        assert_eq!(names, ["locate", "final", "locate_2", "locate_3"]);
+    }
 }

@@ -315,15 +315,17 @@ impl SimWorld {
             if let Some((mb, link)) = self.physics.multibody_joints.get_mut(j.handle)
                 && let Some(l) = mb.link_mut(link)
             {
-                // Stiff position servo with the force capped at the commanded grip force.
+                // A position servo with its force capped at the commanded
+                // grip force (see FINGER_STIFFNESS).
                 l.joint
                     .data
+                    .set_motor_model(j.axis, MotorModel::ForceBased)
                     .set_motor(
                         j.axis,
                         self.finger_target as f32,
                         0.0,
                         FINGER_STIFFNESS,
-                        400.0,
+                        FINGER_DAMPING,
                     )
                     .set_motor_max_force(j.axis, (self.finger_force as f32).min(j.max_effort));
             }
@@ -763,8 +765,19 @@ impl SimWorld {
     }
 }
 
-/// The finger servo's stiffness, 1/s² (an acceleration-based motor).
-const FINGER_STIFFNESS: f32 = 20_000.0;
+/// The finger servo's stiffness, N/m. Each finger pushes with
+/// `min(grip force, FINGER_STIFFNESS × (set-point − position) − FINGER_DAMPING
+/// × velocity)`, as an electric gripper's current limit caps its force.
+/// Closing, the set-point runs on to fully closed, so a finger on anything
+/// wider than `grip force / FINGER_STIFFNESS` per side (2.5 mm at 10 N,
+/// 10 mm at 40 N) pushes with exactly the commanded force; a thinner object
+/// gets the stiffness times its half-width. Soft enough that the first
+/// finger to touch builds its force over ~0.1 s, while the other closes in,
+/// rather than shoving the object across at full force.
+const FINGER_STIFFNESS: f32 = 4_000.0;
+
+/// The finger servo's damping, N·s/m.
+const FINGER_DAMPING: f32 = 20.0;
 
 /// The collision group of granular beds (litter), which digging tools pass
 /// through.

@@ -158,3 +158,48 @@ async fn a_cube_is_lifted_by_friction() {
     let z = r.world().object_pose("green_cube").unwrap().translation.z;
     assert!(z > 0.15, "the cube was lifted (z = {z:.3})");
 }
+
+/// The fingers push with the commanded grip force, whatever the object's
+/// width: as an electric gripper's current limit sets its force, not how
+/// far the jaws are from closed.
+#[tokio::test]
+async fn a_closed_grip_squeezes_with_the_commanded_force() {
+    let r = SimRobot::with_scene("tabletop").unwrap();
+    r.connect().await.unwrap();
+    let home = r.get_joint_positions().await.unwrap().into_vec();
+    let cube = r
+        .world()
+        .object_pose("green_cube")
+        .unwrap()
+        .translation
+        .vector;
+    r.control_gripper(GripperCommand::Open).await.unwrap();
+    let above = ik_down(&r, cube + Vector3::new(0.0, 0.0, 0.15), &home);
+    let at = ik_down(&r, Vector3::new(cube.x, cube.y, 0.025), &above);
+    let slow = MotionOptions {
+        velocity_scale: 0.3,
+        acceleration_scale: 0.3,
+        ..MotionOptions::default()
+    };
+    for q in [&above, &at] {
+        r.move_joints(&r.model().positions(q.clone()).unwrap(), &slow)
+            .await
+            .unwrap();
+    }
+    for force in [10.0, 25.0, 40.0] {
+        let grip = r
+            .control_gripper(GripperCommand::Close { force })
+            .await
+            .unwrap();
+        assert!(grip.holding, "{grip:?}");
+        r.step_for(Duration::from_millis(200));
+        // Both fingers' contact forces on the cube: twice the grip force.
+        let (both, total) = r.world().finger_contacts();
+        assert!(both);
+        assert!(
+            (total / 2.0 - force).abs() < 0.2 * force,
+            "closed with {force} N, each finger pushes {:.1} N",
+            total / 2.0
+        );
+    }
+}

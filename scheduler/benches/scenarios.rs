@@ -1,7 +1,7 @@
 //! `cargo bench -p scheduler`: the flagship scenarios over 50 randomized
 //! seeds each (object poses, masses, friction and colours within the scene
 //! files' ranges), on the simulator with perception in the loop, printed as
-//! `name: value unit` lines.
+//! `name: value unit` lines. Name scenarios after `--` to run only those.
 
 #![allow(missing_docs)]
 
@@ -48,12 +48,24 @@ where
     Some(runs)
 }
 
+/// The scenarios named on the command line (`cargo bench -p scheduler --
+/// cat_litter`), or all of them.
+fn wanted(name: &str) -> bool {
+    let names: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| !a.starts_with('-'))
+        .collect();
+    names.is_empty() || names.iter().any(|n| n == name)
+}
+
 fn rate(runs: &[ScenarioRun]) -> f64 {
     100.0 * runs.iter().filter(|r| r.success).count() as f64 / runs.len() as f64
 }
 
 fn main() {
-    if let Some(runs) = run("dishwashing", scenarios::dishwashing) {
+    if wanted("dishwashing")
+        && let Some(runs) = run("dishwashing", scenarios::dishwashing)
+    {
         let sim: f64 = runs.iter().map(|r| r.sim_seconds).sum();
         let wall: f64 = runs.iter().map(|r| r.wall_seconds).sum();
         println!("task.dishwashing.success_rate: {:.1} %", rate(&runs));
@@ -63,7 +75,9 @@ fn main() {
         );
         println!("task.dishwashing.realtime_factor: {:.1} x", sim / wall);
     }
-    if let Some(runs) = run("cat_litter", scenarios::cat_litter) {
+    if wanted("cat_litter")
+        && let Some(runs) = run("cat_litter", scenarios::cat_litter)
+    {
         let sim: f64 = runs.iter().map(|r| r.sim_seconds).sum();
         let wall: f64 = runs.iter().map(|r| r.wall_seconds).sum();
         println!("task.cat_litter.success_rate: {:.1} %", rate(&runs));
@@ -73,7 +87,9 @@ fn main() {
         );
         println!("task.cat_litter.realtime_factor: {:.1} x", sim / wall);
     }
-    if let Some(runs) = run("pick_place", scenarios::pick_place) {
+    if wanted("pick_place")
+        && let Some(runs) = run("pick_place", scenarios::pick_place)
+    {
         println!("task.pick_place.success_rate: {:.1} %", rate(&runs));
     }
 }

@@ -12,7 +12,9 @@ use std::sync::Arc;
 use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 use perception::{Detection, Detector, ObjectClass};
 use robot_interface::{GripperCommand, Result, RobotError, RobotInterface};
-use scheduler::arm::{ArmContext, CheckHolding, Locate, Release, Retreat, Sequence, down, home};
+use scheduler::arm::{
+    ArmContext, CheckHolding, Grasp, Lift, Locate, Release, Retreat, Sequence, down, home,
+};
 use scheduler::{RetryPolicy, Skill, SkillError, Step, Task, Transition};
 
 use super::{ScenarioOptions, ScenarioRun, run_and_judge, scene_fixture, set_up, ur5e_context};
@@ -64,11 +66,9 @@ const CARRY_TILT: f64 = 0.25;
 /// the angle at which a clump slides on it for any friction in the scene's
 /// range (at most 1.0: 45 degrees).
 const TIP: f64 = 1.1;
-/// Gripping force on the scoop's post, N: a light grip; the scoop weighs
-/// about 0.12 kg. (The simulator's finger servo presses a 14 mm post with
-/// less than this: its force is its stiffness times its position error, capped
-/// at the command.)
-const GRIP: f64 = 15.0;
+/// Gripping force on the scoop's post, N; the scoop weighs about 0.12 kg,
+/// but is turned about and tipped far off its centre of mass in the grip.
+const GRIP: f64 = 25.0;
 
 type Arm<R> = ArmContext<R>;
 
@@ -273,6 +273,21 @@ impl LitterBox {
             .coords
     }
 
+    /// The wall nearest `p`: the gripper yaw (of [`down`]) whose fingers
+    /// close parallel to it, and its outward normal (world, horizontal).
+    fn nearest_wall(&self, p: Point2<f64>) -> (f64, Vector3<f64>) {
+        let l = self.local(p);
+        let box_yaw = self.pose.rotation.euler_angles().2;
+        // down(_, yaw) closes the fingers along the gripper's y, which is
+        // the world's (-sin yaw, cos yaw).
+        let (yaw, normal) = if self.half.x - l.x.abs() < self.half.y - l.y.abs() {
+            (box_yaw, Vector3::new(l.x.signum(), 0.0, 0.0))
+        } else {
+            (box_yaw + PI / 2.0, Vector3::new(0.0, l.y.signum(), 0.0))
+        };
+        (yaw, self.pose.rotation * normal)
+    }
+
     /// How far inside the walls a point is (negative: outside), m.
     fn margin(&self, p: Point2<f64>) -> f64 {
         let l = self.local(p);
@@ -308,14 +323,22 @@ fn distance_to_footprint(p: Point2<f64>, c: Point2<f64>, u: Vector2<f64>) -> f64
     ex.hypot(ey)
 }
 
-/// The best scoop: which clump, and from which direction (the blade goes
-/// into the litter behind the clump and slides under it). A direction is
-/// allowed when the whole scoop stays 8 mm inside the walls and goes into
-/// the litter at least 2.5 cm from every other clump, and when no other
-/// clump lies partly on the blade at the end (it would ride on a wall's
-/// edge). Of those, the one with the most room.
-fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f64)> {
-    let mut best: Option<(f64, Point2<f64>, f64)> = None;
+/// How far ahead of the blade's centre a clump may end up when the blade
+/// stops short at a wall, m: the clump (up to ~3.5 cm across its
+/// diagonal) must still lie wholly on the 8 cm blade.
+const MAX_SHORT: f64 = 0.02;
+
+/// The best scoop: which clump, from which direction (the blade goes into
+/// the litter behind the clump and slides under it), and where the blade's
+/// centre stops. A direction is allowed when the whole scoop stays 8 mm
+/// inside the walls and goes into the litter at least 2.5 cm from every
+/// other clump, and when no other clump lies partly on the blade at the end
+/// (it would ride on a wall's edge). A clump near a wall is scooped toward
+/// the wall: the blade stops 8 mm short of it, with the clump still on the
+/// blade. Of the allowed scoops, the one with the most room, less what the
+/// blade stops short.
+fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<ScoopPlan> {
+    let mut best: Option<(f64, ScoopPlan)> = None;
     for (i, &c) in clumps.iter().enumerate() {
         if bx.margin(c) < 0.0 {
             continue;
@@ -323,14 +346,25 @@ fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f6
         for k in 0..24 {
             let yaw = k as f64 * PI / 12.0;
             let u = Vector2::new(yaw.cos(), yaw.sin());
-            let start = c - u * RUN_UP;
-            let end = c + u * END_AHEAD;
-            let walls = footprint(start, u)
-                .iter()
-                .chain(footprint(end, u).iter())
-                .map(|&p| bx.margin(p))
-                .fold(f64::INFINITY, f64::min);
-            let mut room = walls - 0.008;
+            let clearance = |p: Point2<f64>| {
+                footprint(p, u)
+                    .iter()
+                    .map(|&q| bx.margin(q))
+                    .fold(f64::INFINITY, f64::min)
+                    - 0.008
+            };
+            // Where the blade stops: END_AHEAD past the clump, or short of
+            // a wall in 5 mm steps.
+            let Some(ahead) = (0..)
+                .map(|n| END_AHEAD - 0.005 * f64::from(n))
+                .take_while(|&a| a >= -MAX_SHORT - 1e-9)
+                .find(|&a| clearance(c + u * a) >= 0.0)
+            else {
+                continue;
+            };
+            let end = c + u * ahead;
+            let start = c + u * (ahead - RUN_UP - END_AHEAD);
+            let mut room = clearance(start).min(clearance(end));
             for (j, &o) in clumps.iter().enumerate() {
                 if j == i {
                     continue;
@@ -343,12 +377,31 @@ fn plan_scoop(bx: &LitterBox, clumps: &[Point2<f64>]) -> Option<(Point2<f64>, f6
                     room = room.min(at_end - 0.02);
                 }
             }
-            if room >= 0.0 && best.is_none_or(|b| room > b.0) {
-                best = Some((room, c, yaw));
+            let score = room - (END_AHEAD - ahead);
+            if room >= 0.0 && best.as_ref().is_none_or(|b| score > b.0) {
+                best = Some((
+                    score,
+                    ScoopPlan {
+                        clump: c,
+                        yaw,
+                        start,
+                        end,
+                    },
+                ));
             }
         }
     }
-    best.map(|(_, c, yaw)| (c, yaw))
+    best.map(|(_, plan)| plan)
+}
+
+/// One scoop: the clump, the blade's heading, and where its centre goes
+/// into the litter and stops.
+#[derive(Debug, Clone, Copy)]
+struct ScoopPlan {
+    clump: Point2<f64>,
+    yaw: f64,
+    start: Point2<f64>,
+    end: Point2<f64>,
 }
 
 /// Scoops one of the located clumps (the target and the others) out of
@@ -380,18 +433,27 @@ impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
                 "every clump seen lies outside the litter box; the scoop lifts clumps only out of litter",
             ));
         }
-        let (c, yaw) = plan_scoop(bx, &clumps).ok_or_else(|| {
+        let plan = plan_scoop(bx, &clumps).ok_or_else(|| {
             SkillError::failed(format!(
                 "none of the {} clumps can be scooped: each lies too near a wall or another clump",
                 clumps.len()
             ))
         })?;
-        let u = Vector2::new(yaw.cos(), yaw.sin());
+        let ScoopPlan {
+            clump,
+            yaw,
+            start,
+            end,
+        } = plan;
+        tracing::debug!(
+            "scooping the clump at ({:.3}, {:.3}) heading {:.0} degrees",
+            clump.x,
+            clump.y,
+            yaw.to_degrees()
+        );
         let at = |p: Point2<f64>, h: f64| {
             ctx.tcp_for_tool(&yaw_pose(Point3::new(p.x, p.y, bx.bed_top + h), yaw))
         };
-        let start = c - u * RUN_UP;
-        let end = c + u * END_AHEAD;
         ctx.move_to_pose(&at(start, HOVER))
             .await
             .map_err(|e| e.context("moving the scoop over the litter"))?;
@@ -431,9 +493,10 @@ impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
         let b = self.0;
         let yaw = (-b.y).atan2(-b.x);
         let over = yaw_pose(Point3::new(b.x, b.y, DUMP_Z), yaw);
+        let tool_inv = ctx.tool.inverse();
         let tipped = |a: f64| {
             let a = if a == 0.0 { -CARRY_TILT } else { a };
-            ctx.tcp_for_tool(&(over * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a)))
+            over * UnitQuaternion::from_axis_angle(&Vector3::y_axis(), a) * tool_inv
         };
         // A long carry can need a wrist flip a straight line cannot make:
         // then a planned motion (both ends are high over the table).
@@ -486,6 +549,152 @@ impl<R: RobotInterface> Skill<Arm<R>> for ReturnScoop {
     }
 }
 
+/// Locates the clumps in the litter box: [`Locate`], then only the clumps
+/// inside the box's walls are kept (a clump spilled onto the table is
+/// [`PickStrays`]' job, not the scoop's).
+struct LocateInBox {
+    litter: LitterBox,
+    snapshot: &'static str,
+}
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for LocateInBox {
+    fn name(&self) -> String {
+        "LocateInBox(clump)".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        Locate {
+            class: "clump".into(),
+            snapshot: Some(self.snapshot.into()),
+        }
+        .run(ctx)
+        .await?;
+        let mut inside: Vec<Detection> = ctx
+            .target
+            .take()
+            .into_iter()
+            .chain(std::mem::take(&mut ctx.others))
+            .filter(|d| self.litter.margin(d.position().xy()) >= 0.0)
+            .collect();
+        if inside.is_empty() {
+            return Err(SkillError::failed("no clump in the litter box"));
+        }
+        inside.sort_by(|a, b| b.confidence.total_cmp(&a.confidence));
+        ctx.target = Some(inside.remove(0));
+        ctx.others = inside;
+        Ok(())
+    }
+}
+
+/// The grip force on a clump picked by hand, N.
+const CLUMP_GRIP: f64 = 20.0;
+
+/// Picks clumps that lie outside the box and the bin (spilled on the table)
+/// with the gripper and drops them into the bin, at most four, one camera
+/// frame each, taken from home. Runs with the scoop put down and the
+/// gripper free; ends at home.
+struct PickStrays {
+    litter: LitterBox,
+    bin: Point2<f64>,
+}
+
+#[scheduler::async_trait]
+impl<R: RobotInterface> Skill<Arm<R>> for PickStrays {
+    fn name(&self) -> String {
+        "PickStrays".into()
+    }
+    async fn run(&self, ctx: &mut Arm<R>) -> std::result::Result<(), SkillError> {
+        const MAX: usize = 4;
+        // From home, where the arm hides nothing of the table.
+        home().run(ctx).await?;
+        for _ in 0..MAX {
+            if let Err(e) = (Locate {
+                class: "clump".into(),
+                snapshot: None,
+            })
+            .run(ctx)
+            .await
+            {
+                // Nothing in view (outside the bin) at all: no strays.
+                if e.is_retryable() {
+                    return Ok(());
+                }
+                return Err(e);
+            }
+            // Beyond the walls' 1.5 cm tops, on the table.
+            let stray = ctx
+                .target
+                .iter()
+                .chain(ctx.others.iter())
+                .find(|d| {
+                    let p = d.position();
+                    let in_bin = ctx
+                        .ignore_regions
+                        .iter()
+                        .any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]));
+                    !in_bin && self.litter.margin(p.xy()) < -0.02
+                })
+                .cloned();
+            let Some(stray) = stray else {
+                return Ok(());
+            };
+            // Fingers closing along the nearest wall, opened little, so
+            // neither goes into it; next to a wall, the gripper leans away
+            // from it (tilted about the wall's direction) so its body
+            // clears the wall's top.
+            let p = stray.position();
+            let (yaw, normal) = self.litter.nearest_wall(p.xy());
+            ctx.target = Some(stray);
+            ctx.robot
+                .control_gripper(GripperCommand::Width {
+                    width: 0.05,
+                    force: CLUMP_GRIP,
+                })
+                .await?;
+            let along = nalgebra::Unit::new_normalize(Vector3::new(-normal.y, normal.x, 0.0));
+            let mut reached = Err(SkillError::failed("no tilt tried"));
+            for tilt in [0.0, 0.35, 0.6] {
+                // The finger pads reach 15 mm past the TCP (20 mm at the
+                // lower corner, tilted): keep them off the table.
+                let lift = 0.008 + 0.012 * f64::sin(tilt);
+                let base = down(p + Vector3::new(0.0, 0.0, lift), yaw);
+                let grip = Isometry3::from_parts(
+                    base.translation,
+                    UnitQuaternion::from_axis_angle(&along, tilt) * base.rotation,
+                );
+                // Backed off along the approach (the tool's z).
+                let pre = grip * Translation3::new(0.0, 0.0, -0.10);
+                reached = async {
+                    ctx.move_to_pose(&pre)
+                        .await
+                        .map_err(|e| e.context("moving above a spilled clump"))?;
+                    ctx.move_linear(&grip)
+                        .await
+                        .map_err(|e| e.context("reaching down to a spilled clump"))
+                }
+                .await;
+                if reached.is_ok() {
+                    break;
+                }
+                tracing::debug!("spilled clump not reachable tilted {tilt} rad: {reached:?}");
+            }
+            reached?;
+            Grasp(CLUMP_GRIP)
+                .run(ctx)
+                .await
+                .map_err(|e| e.context("picking a spilled clump off the table"))?;
+            Lift(0.10).run(ctx).await?;
+            let over = down(Point3::new(self.bin.x, self.bin.y, 0.32), 0.0);
+            ctx.move_to_pose(&over)
+                .await
+                .map_err(|e| e.context("carrying a spilled clump to the bin"))?;
+            Release.run(ctx).await?;
+            home().run(ctx).await?;
+        }
+        Ok(())
+    }
+}
+
 /// Runs the cat litter task on the `cat_litter` scene. Success (ground
 /// truth, the scene's rule): at least 90% of the clumps in the bin (with
 /// four, all of them), and every clump in the box or the bin. Run it on a
@@ -509,9 +718,12 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
     let (scene, robot) = set_up("cat_litter", &options).await?;
     let detector = Detector::new(vec![
         // Brown, and only moderately saturated: the orange scoop's shaded
-        // faces are as dark, but far more saturated.
-        ObjectClass::new("clump", [15.0, 0.28, 0.08], [55.0, 0.65, 0.62])
-            .with_size(0.012, 0.05)
+        // faces are as dark, but far more saturated. The hue range wraps
+        // through red: the scene varies each channel of [95, 75, 50] by up
+        // to 10, which spans hues from about 350 to 60 degrees.
+        ObjectClass::new("clump", [340.0, 0.22, 0.08], [65.0, 0.65, 0.62])
+            // Up to two clumps touching, seen as one.
+            .with_size(0.012, 0.07)
             .with_min_area(20),
         ObjectClass::new("scoop", [10.0, 0.7, 0.3], [40.0, 1.0, 1.0]).with_size(0.04, 0.2),
     ]);
@@ -556,9 +768,9 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
         .step(Step::new(MoveTool("look")).named(look))
         .step(Step::new(CheckHolding(GRIP)).named("check scoop held"))
         .step(
-            Step::new(Locate {
-                class: "clump".into(),
-                snapshot: Some("locate_clumps".into()),
+            Step::new(LocateInBox {
+                litter: litter.clone(),
+                snapshot: "locate_clumps",
             })
             .named("locate clumps")
             .retry(RetryPolicy::attempts(2))
@@ -566,7 +778,7 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
             .on_failure(Transition::goto("put scoop away")),
         )
         .step(
-            Step::new(ScoopClump(litter))
+            Step::new(ScoopClump(litter.clone()))
                 .named("scoop clump")
                 .on_failure(Transition::goto("raise scoop")),
         )
@@ -584,17 +796,36 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
         // After each clump the scoop is put down and picked up afresh: held
         // by friction alone, it creeps in the fingers as it is turned
         // about, and a fresh grasp starts every pass square in the pocket.
+        // With the gripper free, a clump spilled on the way is picked up
+        // by hand.
         .step(Step::new(ReturnScoop).named("put scoop down"))
+        .step(Step::new(Retreat(0.10)).named("step back from scoop"))
+        // A clump that fell on the table is picked up by hand.
         .step(
-            Step::new(Retreat(0.10))
-                .named("step back from scoop")
-                .on_success(Transition::goto("perceive for scoop")),
+            Step::new(PickStrays {
+                litter: litter.clone(),
+                bin: bin_xy,
+            })
+            .named("pick up spilled clumps")
+            .retry(RetryPolicy::attempts(2))
+            .recovery(Retreat(0.10))
+            .on_success(Transition::goto("perceive for scoop"))
+            .on_failure(Transition::goto("perceive for scoop")),
         )
         .step(Step::new(ReturnScoop).named("put scoop away"))
         .step(Step::new(Retreat(0.10)).named("retreat from scoop"))
+        .step(
+            Step::new(PickStrays {
+                litter: litter.clone(),
+                bin: bin_xy,
+            })
+            .named("pick up spilled clumps at the end")
+            .retry(RetryPolicy::attempts(2))
+            .recovery(Retreat(0.10)),
+        )
         .step(Step::new(home()).named("home at the end"))
-        // A pass takes 13 steps; bounded at about three passes per clump.
-        .max_step_executions(160)
+        // A pass takes 14 steps; bounded at about three passes per clump.
+        .max_step_executions(170)
         .build()
         .map_err(|e| RobotError::config("cat_litter task", e.to_string()))?;
     let rule = scene.success.clone().unwrap_or_default();
@@ -648,20 +879,46 @@ mod tests {
     #[test]
     fn a_clump_in_the_open_is_scooped_and_one_against_a_wall_is_not() {
         let bx = litter_box();
-        let (c, yaw) = plan_scoop(&bx, &[Point2::new(0.55, -0.10)]).unwrap();
-        assert_eq!(c, Point2::new(0.55, -0.10));
+        let plan = plan_scoop(&bx, &[Point2::new(0.55, -0.10)]).unwrap();
+        assert_eq!(plan.clump, Point2::new(0.55, -0.10));
+        let u = Vector2::new(plan.yaw.cos(), plan.yaw.sin());
+        // In the open the blade runs its full length, past the clump.
+        assert!((plan.end - (plan.clump + u * END_AHEAD)).norm() < 1e-12);
+        assert!((plan.start - (plan.clump - u * RUN_UP)).norm() < 1e-12);
         // The whole scoop stays inside the walls from start to end.
-        let u = Vector2::new(yaw.cos(), yaw.sin());
-        for p in footprint(c - u * RUN_UP, u)
+        for p in footprint(plan.start, u)
             .iter()
-            .chain(&footprint(c + u * END_AHEAD, u))
+            .chain(&footprint(plan.end, u))
         {
             assert!(bx.margin(*p) >= 0.008, "{p:?}");
         }
-        // 2 cm from the wall at x = 0.33: no direction fits the blade.
-        assert_eq!(plan_scoop(&bx, &[Point2::new(0.35, -0.10)]), None);
+        // 1 cm from the wall at x = 0.33 and at the wall at y = 0.07: no
+        // direction fits the blade with the clump on it.
+        assert!(plan_scoop(&bx, &[Point2::new(0.34, -0.10)]).is_none());
+        assert!(plan_scoop(&bx, &[Point2::new(0.55, 0.06)]).is_none());
         // A clump outside the box is never a target.
-        assert_eq!(plan_scoop(&bx, &[Point2::new(0.44, 0.23)]), None);
+        assert!(plan_scoop(&bx, &[Point2::new(0.44, 0.23)]).is_none());
+    }
+
+    #[test]
+    fn a_clump_near_a_wall_is_scooped_toward_it_and_stays_on_the_blade() {
+        let bx = litter_box();
+        // 3 cm from the wall at y = -0.27, in the middle of it.
+        let c = Point2::new(0.55, -0.24);
+        let plan = plan_scoop(&bx, &[c]).unwrap();
+        let u = Vector2::new(plan.yaw.cos(), plan.yaw.sin());
+        for p in footprint(plan.start, u)
+            .iter()
+            .chain(&footprint(plan.end, u))
+        {
+            assert!(bx.margin(*p) >= 0.008 - 1e-9, "{p:?}");
+        }
+        // The clump ends on the blade, at most MAX_SHORT behind its centre.
+        let d = c - plan.end;
+        assert!(d.dot(&u) <= MAX_SHORT + 1e-9 && d.dot(&u) >= -END_AHEAD - 1e-9);
+        assert!(d.perp(&u).abs() <= scoop::HALF - 0.02);
+        // The blade ran its full stroke up to the clump.
+        assert!(((plan.end - plan.start).norm() - RUN_UP - END_AHEAD).abs() < 1e-9);
     }
 
     #[test]
@@ -669,10 +926,28 @@ mod tests {
         let bx = litter_box();
         let a = Point2::new(0.50, -0.10);
         let b = Point2::new(0.56, -0.10);
-        let (c, yaw) = plan_scoop(&bx, &[a, b]).unwrap();
-        let u = Vector2::new(yaw.cos(), yaw.sin());
-        let other = if c == a { b } else { a };
-        assert!(distance_to_footprint(other, c - u * RUN_UP, u) >= 0.025);
+        let plan = plan_scoop(&bx, &[a, b]).unwrap();
+        let u = Vector2::new(plan.yaw.cos(), plan.yaw.sin());
+        let other = if plan.clump == a { b } else { a };
+        assert!(distance_to_footprint(other, plan.start, u) >= 0.025);
+    }
+
+    #[test]
+    fn a_spilled_clump_is_gripped_along_the_nearest_wall_leaning_away() {
+        let bx = litter_box();
+        // Beyond the wall at y = 0.07 (the bin's side): fingers close along
+        // x (yaw 90 degrees), and the outward normal is +y.
+        let (yaw, n) = bx.nearest_wall(Point2::new(0.60, 0.09));
+        assert!((yaw - PI / 2.0).abs() < 1e-9);
+        assert!((n - Vector3::y()).norm() < 1e-9);
+        // down(_, yaw) closes along the world's (-sin yaw, cos yaw): along
+        // the wall, at right angles to its normal.
+        let closing = Vector3::new(-yaw.sin(), yaw.cos(), 0.0);
+        assert!(closing.dot(&n).abs() < 1e-9);
+        // Beyond the wall at x = 0.33: fingers close along y.
+        let (yaw, n) = bx.nearest_wall(Point2::new(0.31, -0.12));
+        assert!(yaw.abs() < 1e-9);
+        assert!((n + Vector3::x()).norm() < 1e-9);
     }
 
     #[test]
