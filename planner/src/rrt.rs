@@ -354,9 +354,15 @@ impl Planner {
             .filter(|q| self.model.is_valid(q, &self.world, &mut s))
             .collect();
         if valid.is_empty() {
-            return Err(PlanError::NoSolutionWithinLimits(
-                "every IK solution for the pose is in collision".into(),
-            ));
+            // Name what collides in the solution nearest the start.
+            let near = solutions_for_message(solver, target, start);
+            let what = near
+                .and_then(|q| self.model.first_collision(&q, &self.world, &mut s))
+                .map(|(a, b)| format!(" (nearest solution: `{a}` touches `{b}`)"))
+                .unwrap_or_default();
+            return Err(PlanError::NoSolutionWithinLimits(format!(
+                "every IK solution for the pose is in collision{what}"
+            )));
         }
         valid.sort_by(|a, b| joint_distance(a, start).total_cmp(&joint_distance(b, start)));
         let mut last = None;
@@ -376,4 +382,17 @@ impl Planner {
 /// Total joint-space length of a path.
 pub fn path_length(path: &[Vec<f64>]) -> f64 {
     path.windows(2).map(|w| joint_distance(&w[0], &w[1])).sum()
+}
+
+/// The IK solution nearest `start`, for an error message.
+fn solutions_for_message(
+    solver: &dyn IkSolver,
+    target: &Isometry3<f64>,
+    start: &[f64],
+) -> Option<Vec<f64>> {
+    solver
+        .solve(target, start)
+        .ok()?
+        .into_iter()
+        .min_by(|a, b| joint_distance(a, start).total_cmp(&joint_distance(b, start)))
 }

@@ -157,6 +157,33 @@ impl<R: RobotInterface> ArmContext<R> {
         &self,
         pose: &Isometry3<f64>,
     ) -> Result<planner::ExecutionReport, SkillError> {
+        self.linear(pose, false).await
+    }
+
+    /// A straight-line move out of contact: like
+    /// [`move_linear`](Self::move_linear), but when the arm already touches
+    /// the workcell (pressed against a wall, say), the first waypoints may
+    /// be in collision too, as long as the path leaves it and stays clear
+    /// to the end. What [`Retreat`] uses.
+    pub async fn move_linear_out_of_contact(
+        &self,
+        pose: &Isometry3<f64>,
+    ) -> Result<(), SkillError> {
+        let report = self.linear(pose, true).await?;
+        if !report.reached {
+            return Err(SkillError::failed(format!(
+                "the arm stopped {:.4} from the end of its straight-line move",
+                report.final_error
+            )));
+        }
+        Ok(())
+    }
+
+    async fn linear(
+        &self,
+        pose: &Isometry3<f64>,
+        out_of_contact: bool,
+    ) -> Result<planner::ExecutionReport, SkillError> {
         let q = self.q().await?;
         let from = self.chain.forward(&q);
         let config = CartesianConfig {
@@ -164,11 +191,31 @@ impl<R: RobotInterface> ArmContext<R> {
             ..CartesianConfig::default()
         };
         let path = cartesian_path(self.ik.as_ref(), &from, &q, pose, &config).map_err(plan_err)?;
-        for seg in path.windows(2) {
+        // Out of contact, the waypoints in collision from the start on are
+        // skipped; from the first clear one, every segment is checked.
+        let skip = if out_of_contact && !self.planner.is_valid(&path[0]) {
+            match path.iter().position(|q| self.planner.is_valid(q)) {
+                Some(k) => k,
+                None => {
+                    return Err(SkillError::failed(
+                        "the straight-line move out of contact never leaves the workcell's obstacles",
+                    ));
+                }
+            }
+        } else {
+            0
+        };
+        for seg in path[skip..].windows(2) {
             if !self.planner.segment_valid(&seg[0], &seg[1]) {
-                return Err(SkillError::failed(
-                    "the straight-line move would collide with the workcell",
-                ));
+                let what = self
+                    .planner
+                    .model()
+                    .first_collision(&seg[1], self.planner.world(), &mut Default::default())
+                    .map(|(a, b)| format!(": `{a}` would touch `{b}`"))
+                    .unwrap_or_default();
+                return Err(SkillError::failed(format!(
+                    "the straight-line move would collide with the workcell{what}"
+                )));
             }
         }
         self.run_path_report(&path, self.speed * 0.5).await
@@ -455,7 +502,9 @@ impl<R: RobotInterface> Skill<ArmContext<R>> for Release {
     }
 }
 
-/// Moves straight up by a height from wherever the gripper is.
+/// Moves straight up by a height from wherever the gripper is, out of
+/// contact if it touches the workcell
+/// ([`ArmContext::move_linear_out_of_contact`]).
 pub struct Retreat(pub f64);
 
 #[crate::async_trait]
@@ -466,7 +515,7 @@ impl<R: RobotInterface> Skill<ArmContext<R>> for Retreat {
     async fn run(&self, ctx: &mut ArmContext<R>) -> Result<(), SkillError> {
         let now = ctx.tcp().await?;
         let goal = Translation3::new(0.0, 0.0, self.0) * now;
-        ctx.move_linear(&goal).await
+        ctx.move_linear_out_of_contact(&goal).await
     }
 }
 

@@ -146,8 +146,8 @@ fn scoop_from_points(
 }
 
 /// Picks up the located scoop by its post, and records the scoop's frame
-/// relative to the TCP ([`ArmContext::tool`]) and where it stood
-/// (the named pose `scoop rest`, a tool pose).
+/// relative to the TCP ([`ArmContext::tool`]) and, the first time, where it
+/// stood (the named pose `scoop rest`, a tool pose, where it is parked).
 struct PickUpScoop;
 
 #[scheduler::async_trait]
@@ -204,7 +204,11 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickUpScoop {
         ) + u * scoop::POST_BEHIND;
         let tool_world = yaw_pose(centre, front);
         ctx.tool = tcp.inverse() * tool_world;
-        ctx.named_poses.insert("scoop rest".into(), tool_world);
+        // Its parking place: where it first stood, every pass (recording
+        // each pick's spot instead lets it wander toward the box's wall).
+        ctx.named_poses
+            .entry("scoop rest".into())
+            .or_insert(tool_world);
         ctx.move_linear(&(Translation3::new(0.0, 0.0, 0.12) * tcp))
             .await?;
         ctx.ensure_holding(GRIP, "the scoop slipped out of the gripper")
@@ -324,9 +328,11 @@ fn distance_to_footprint(p: Point2<f64>, c: Point2<f64>, u: Vector2<f64>) -> f64
 }
 
 /// How far ahead of the blade's centre a clump may end up when the blade
-/// stops short at a wall, m: the clump (up to ~3.5 cm across its
-/// diagonal) must still lie wholly on the 8 cm blade.
-const MAX_SHORT: f64 = 0.02;
+/// stops short at a wall, m: 3.5 cm, with the clump's centre of mass still
+/// over the 8 cm blade (its front edge may overhang); the blade is lifted
+/// tipped back, front up, so the clump slides back onto it. This reaches a
+/// clump pressed against a wall.
+const MAX_SHORT: f64 = 0.035;
 
 /// The best scoop: which clump, from which direction (the blade goes into
 /// the litter behind the clump and slides under it), and where the blade's
@@ -507,7 +513,8 @@ impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
                 .map_err(|e| e.context("carrying the scoop over the bin"))?;
         }
         // Tipped about the blade, so it stays over the bin all the way.
-        for a in [TIP / 2.0, TIP, TIP / 2.0, 0.0] {
+        // Tipped, shaken (tipped back a little and forward again), levelled.
+        for a in [TIP / 2.0, TIP, 0.7 * TIP, TIP, TIP / 2.0, 0.0] {
             let a = if a == 0.0 { 1e-3 } else { a };
             ctx.move_linear(&tipped(a)).await.map_err(|e| {
                 e.context(&format!(
@@ -520,7 +527,11 @@ impl<R: RobotInterface> Skill<Arm<R>> for DumpInBin {
     }
 }
 
-/// Puts the scoop back where it stood and lets go of it.
+/// The light grip the scoop settles flat in before it is let go of, N.
+const SETTLE_GRIP: f64 = 3.0;
+
+/// Puts the scoop back on its parking place, lets it settle flat in a
+/// loose grip, and lets go of it.
 struct ReturnScoop;
 
 #[scheduler::async_trait]
@@ -543,6 +554,18 @@ impl<R: RobotInterface> Skill<Arm<R>> for ReturnScoop {
                 report.final_error
             )));
         }
+        // Settled in a loose grip: the scoop may have turned a little in
+        // the fingers as it was tipped about, so it stands on one edge.
+        // Held lightly and pressed down 1 cm, it turns flat onto its base
+        // (the post slides in the fingers); let go of while tilted, it
+        // falls over.
+        ctx.robot
+            .control_gripper(GripperCommand::Close { force: SETTLE_GRIP })
+            .await?;
+        let now = ctx.tcp().await?;
+        // It stops on the table, short of the goal: expected.
+        ctx.move_linear_report(&(Translation3::new(0.0, 0.0, -0.010) * now))
+            .await?;
         ctx.robot.control_gripper(GripperCommand::Open).await?;
         ctx.tool = Isometry3::identity();
         Ok(())
@@ -595,7 +618,8 @@ const CLUMP_GRIP: f64 = 20.0;
 /// gripper free; ends at home.
 struct PickStrays {
     litter: LitterBox,
-    bin: Point2<f64>,
+    /// The bin, as a box with walls.
+    bin: LitterBox,
 }
 
 #[scheduler::async_trait]
@@ -643,7 +667,14 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickStrays {
             // from it (tilted about the wall's direction) so its body
             // clears the wall's top.
             let p = stray.position();
-            let (yaw, normal) = self.litter.nearest_wall(p.xy());
+            // The nearer of the box's and the bin's walls (the one a point
+            // outside both is least far outside of).
+            let walls = if self.litter.margin(p.xy()) >= self.bin.margin(p.xy()) {
+                &self.litter
+            } else {
+                &self.bin
+            };
+            let (yaw, normal) = walls.nearest_wall(p.xy());
             ctx.target = Some(stray);
             ctx.robot
                 .control_gripper(GripperCommand::Width {
@@ -657,7 +688,9 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickStrays {
                 // The finger pads reach 15 mm past the TCP (20 mm at the
                 // lower corner, tilted): keep them off the table.
                 let lift = 0.008 + 0.012 * f64::sin(tilt);
-                let base = down(p + Vector3::new(0.0, 0.0, lift), yaw);
+                // Off the clump's centre, away from the wall, by a quarter
+                // of its width: the pads still hold three quarters of it.
+                let base = down(p + Vector3::new(0.0, 0.0, lift) + normal * 0.006, yaw);
                 let grip = Isometry3::from_parts(
                     base.translation,
                     UnitQuaternion::from_axis_angle(&along, tilt) * base.rotation,
@@ -678,13 +711,18 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickStrays {
                 }
                 tracing::debug!("spilled clump not reachable tilted {tilt} rad: {reached:?}");
             }
-            reached?;
-            Grasp(CLUMP_GRIP)
-                .run(ctx)
-                .await
-                .map_err(|e| e.context("picking a spilled clump off the table"))?;
+            if let Err(e) = reached {
+                // Out of whatever the last try touched before giving up.
+                back_off(ctx).await;
+                return Err(e);
+            }
+            if let Err(e) = Grasp(CLUMP_GRIP).run(ctx).await {
+                back_off(ctx).await;
+                return Err(e.context("picking a spilled clump off the table"));
+            }
             Lift(0.10).run(ctx).await?;
-            let over = down(Point3::new(self.bin.x, self.bin.y, 0.32), 0.0);
+            let bin = self.bin.pose.translation.vector;
+            let over = down(Point3::new(bin.x, bin.y, 0.32), 0.0);
             ctx.move_to_pose(&over)
                 .await
                 .map_err(|e| e.context("carrying a spilled clump to the bin"))?;
@@ -692,6 +730,15 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickStrays {
             home().run(ctx).await?;
         }
         Ok(())
+    }
+}
+
+/// Retreats 10 cm after a failed reach, so the step's error, not a collision,
+/// is what the next step meets; a failed retreat is logged (the error
+/// reported is the reach's).
+async fn back_off<R: RobotInterface>(ctx: &mut Arm<R>) {
+    if let Err(e) = Retreat(0.10).run(ctx).await {
+        tracing::warn!("backing off after a failed reach: {e}");
     }
 }
 
@@ -750,7 +797,12 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
         ],
     ));
     let task = Task::builder("cat_litter")
-        .step(Step::new(home()).named("perceive for scoop"))
+        .step(
+            Step::new(home())
+                .named("perceive for scoop")
+                .retry(RetryPolicy::attempts(2))
+                .recovery(Retreat(0.10)),
+        )
         .step(
             Step::new(Locate {
                 class: "scoop".into(),
@@ -804,7 +856,7 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
         .step(
             Step::new(PickStrays {
                 litter: litter.clone(),
-                bin: bin_xy,
+                bin: LitterBox::from_fixture(&bin),
             })
             .named("pick up spilled clumps")
             .retry(RetryPolicy::attempts(2))
@@ -817,7 +869,7 @@ pub async fn cat_litter_with(mut options: ScenarioOptions) -> Result<ScenarioRun
         .step(
             Step::new(PickStrays {
                 litter: litter.clone(),
-                bin: bin_xy,
+                bin: LitterBox::from_fixture(&bin),
             })
             .named("pick up spilled clumps at the end")
             .retry(RetryPolicy::attempts(2))
@@ -913,7 +965,7 @@ mod tests {
         {
             assert!(bx.margin(*p) >= 0.008 - 1e-9, "{p:?}");
         }
-        // The clump ends on the blade, at most MAX_SHORT behind its centre.
+        // The clump ends at most MAX_SHORT ahead of the blade's centre.
         let d = c - plan.end;
         assert!(d.dot(&u) <= MAX_SHORT + 1e-9 && d.dot(&u) >= -END_AHEAD - 1e-9);
         assert!(d.perp(&u).abs() <= scoop::HALF - 0.02);
