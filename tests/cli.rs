@@ -433,3 +433,21 @@ fn scan_serial_finds_the_emulated_servos_with_their_model() {
         );
     }
 }
+
+#[test]
+fn rust_log_shows_the_libraries_tracing_on_stderr() {
+    let o = Command::new(env!("CARGO_BIN_EXE_armkit"))
+        .args(["run", "pick_place"])
+        .env("RUST_LOG", "scheduler=info")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = stderr(&o);
+    assert!(
+        log.contains("INFO") && log.contains("step started"),
+        "{log}"
+    );
+    // Plain text when stderr is not a terminal.
+    assert!(!log.contains('\u{1b}'), "{log}");
+}

@@ -272,6 +272,15 @@ pub enum Protocol {
 /// Parses `std::env::args`, runs the command, prints errors; returns the
 /// process exit code.
 pub fn main() -> i32 {
+    // The libraries log with `tracing` (planner fallbacks, retries, ...);
+    // `RUST_LOG` (e.g. `armkit=debug,scheduler=info`) shows them on stderr.
+    if let Ok(filter) = tracing_subscriber::EnvFilter::try_from_default_env() {
+        let _ = tracing_subscriber::fmt()
+            .with_env_filter(filter)
+            .with_writer(std::io::stderr)
+            .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
+            .try_init();
+    }
     match Cli::try_parse() {
         Ok(cli) => match execute(cli) {
             Ok(code) => code,
