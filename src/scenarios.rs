@@ -311,6 +311,33 @@ fn numbered<T>(snapshots: Vec<(String, T)>) -> Vec<(String, T)> {
         .collect()
 }
 
+/// The scenario examples' `main`: runs `scenario` with the seed given as
+/// the first argument (none: the scene as written) on a paused tokio clock
+/// (motions run as fast as the CPU allows, in simulated time), then
+/// [`print_run`]. Returns the process exit code.
+pub fn run_example<F, Fut>(name: &str, scenario: F) -> i32
+where
+    F: FnOnce(Option<u64>) -> Fut,
+    Fut: std::future::Future<Output = Result<ScenarioRun>>,
+{
+    let seed = std::env::args().nth(1).and_then(|s| s.parse().ok());
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .start_paused(true)
+        .build();
+    match rt.map(|rt| rt.block_on(scenario(seed))) {
+        Ok(Ok(run)) => print_run(name, &run),
+        Ok(Err(e)) => {
+            eprintln!("{name}: {e}");
+            1
+        }
+        Err(e) => {
+            eprintln!("{name}: cannot start a runtime: {e}");
+            1
+        }
+    }
+}
+
 /// Prints a run's steps and outcome for the scenario examples, and writes
 /// its camera snapshots to `out/NAME/`. Returns the process exit code.
 pub fn print_run(name: &str, run: &ScenarioRun) -> i32 {

@@ -69,11 +69,7 @@ async fn a_bowl_held_by_friction_stays_put_through_a_full_speed_base_turn() {
 
     let above = ik_down(&r, bowl + Vector3::new(0.0, 0.0, 0.15), &home);
     let at = ik_down(&r, Vector3::new(bowl.x, bowl.y, 0.028), &above);
-    let slow = MotionOptions {
-        velocity_scale: 0.3,
-        acceleration_scale: 0.3,
-        ..MotionOptions::default()
-    };
+    let slow = slow();
     r.move_joints(&r.model().positions(above.clone()).unwrap(), &slow)
         .await
         .unwrap();
@@ -121,8 +117,19 @@ async fn a_bowl_held_by_friction_stays_put_through_a_full_speed_base_turn() {
     assert!(z > 0.15, "the bowl was lifted off the table (z = {z:.3})");
 }
 
-#[tokio::test]
-async fn a_cube_is_lifted_by_friction() {
+/// Slow motions, for the grasp tests.
+fn slow() -> MotionOptions {
+    MotionOptions {
+        velocity_scale: 0.3,
+        acceleration_scale: 0.3,
+        ..MotionOptions::default()
+    }
+}
+
+/// The tabletop scene's arm, connected, with its open gripper lowered
+/// around the green cube; returns the robot, the cube's centre and the
+/// arm's joints there.
+async fn around_the_green_cube() -> (SimRobot, Vector3<f64>, Vec<f64>) {
     let r = SimRobot::with_scene("tabletop").unwrap();
     r.connect().await.unwrap();
     let home = r.get_joint_positions().await.unwrap().into_vec();
@@ -135,24 +142,24 @@ async fn a_cube_is_lifted_by_friction() {
     r.control_gripper(GripperCommand::Open).await.unwrap();
     let above = ik_down(&r, cube + Vector3::new(0.0, 0.0, 0.15), &home);
     let at = ik_down(&r, Vector3::new(cube.x, cube.y, 0.025), &above);
-    let slow = MotionOptions {
-        velocity_scale: 0.3,
-        acceleration_scale: 0.3,
-        ..MotionOptions::default()
-    };
-    r.move_joints(&r.model().positions(above.clone()).unwrap(), &slow)
-        .await
-        .unwrap();
-    r.move_joints(&r.model().positions(at.clone()).unwrap(), &slow)
-        .await
-        .unwrap();
+    for q in [&above, &at] {
+        r.move_joints(&r.model().positions(q.clone()).unwrap(), &slow())
+            .await
+            .unwrap();
+    }
+    (r, cube, at)
+}
+
+#[tokio::test]
+async fn a_cube_is_lifted_by_friction() {
+    let (r, cube, at) = around_the_green_cube().await;
     let grip = r
         .control_gripper(GripperCommand::Close { force: 40.0 })
         .await
         .unwrap();
     assert!(grip.holding, "{grip:?}");
     let lift = ik_down(&r, Vector3::new(cube.x, cube.y, 0.25), &at);
-    r.move_joints(&r.model().positions(lift).unwrap(), &slow)
+    r.move_joints(&r.model().positions(lift).unwrap(), &slow())
         .await
         .unwrap();
     let z = r.world().object_pose("green_cube").unwrap().translation.z;
@@ -164,28 +171,7 @@ async fn a_cube_is_lifted_by_friction() {
 /// far the jaws are from closed.
 #[tokio::test]
 async fn a_closed_grip_squeezes_with_the_commanded_force() {
-    let r = SimRobot::with_scene("tabletop").unwrap();
-    r.connect().await.unwrap();
-    let home = r.get_joint_positions().await.unwrap().into_vec();
-    let cube = r
-        .world()
-        .object_pose("green_cube")
-        .unwrap()
-        .translation
-        .vector;
-    r.control_gripper(GripperCommand::Open).await.unwrap();
-    let above = ik_down(&r, cube + Vector3::new(0.0, 0.0, 0.15), &home);
-    let at = ik_down(&r, Vector3::new(cube.x, cube.y, 0.025), &above);
-    let slow = MotionOptions {
-        velocity_scale: 0.3,
-        acceleration_scale: 0.3,
-        ..MotionOptions::default()
-    };
-    for q in [&above, &at] {
-        r.move_joints(&r.model().positions(q.clone()).unwrap(), &slow)
-            .await
-            .unwrap();
-    }
+    let (r, _, _) = around_the_green_cube().await;
     for force in [10.0, 25.0, 40.0] {
         let grip = r
             .control_gripper(GripperCommand::Close { force })

@@ -82,6 +82,19 @@ fn plan_err(e: PlanError) -> SkillError {
     }
 }
 
+/// A straight-line move's report as a result: failed when the arm stopped
+/// short of the end.
+fn reached(report: planner::ExecutionReport) -> Result<(), SkillError> {
+    if report.reached {
+        Ok(())
+    } else {
+        Err(SkillError::failed(format!(
+            "the arm stopped {:.4} from the end of its straight-line move",
+            report.final_error
+        )))
+    }
+}
+
 /// A TCP pose pointing straight down, turned by `yaw` about the vertical.
 pub fn down(position: Point3<f64>, yaw: f64) -> Isometry3<f64> {
     Isometry3::from_parts(
@@ -139,16 +152,17 @@ impl<R: RobotInterface> ArmContext<R> {
         self.run_path(&path, self.speed).await
     }
 
+    /// Whether `p` (base frame) lies in one of the
+    /// [`ignore_regions`](Self::ignore_regions).
+    pub fn in_ignored_region(&self, p: &Point3<f64>) -> bool {
+        self.ignore_regions
+            .iter()
+            .any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
+    }
+
     /// Moves the TCP in a straight line to `pose` (slowly: half the speed).
     pub async fn move_linear(&self, pose: &Isometry3<f64>) -> Result<(), SkillError> {
-        let report = self.move_linear_report(pose).await?;
-        if !report.reached {
-            return Err(SkillError::failed(format!(
-                "the arm stopped {:.4} from the end of its straight-line move",
-                report.final_error
-            )));
-        }
-        Ok(())
+        reached(self.linear(pose, false).await?)
     }
 
     /// [`move_linear`](Self::move_linear), reporting how far the arm got
@@ -169,14 +183,7 @@ impl<R: RobotInterface> ArmContext<R> {
         &self,
         pose: &Isometry3<f64>,
     ) -> Result<(), SkillError> {
-        let report = self.linear(pose, true).await?;
-        if !report.reached {
-            return Err(SkillError::failed(format!(
-                "the arm stopped {:.4} from the end of its straight-line move",
-                report.final_error
-            )));
-        }
-        Ok(())
+        reached(self.linear(pose, true).await?)
     }
 
     async fn linear(
@@ -344,12 +351,7 @@ impl<R: RobotInterface> Skill<ArmContext<R>> for Locate {
             .into_iter()
             .filter(|d| d.class == self.class && d.confidence >= 0.3)
             .collect();
-        let free = |d: &&Detection| {
-            let p = d.position();
-            !ctx.ignore_regions
-                .iter()
-                .any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]))
-        };
+        let free = |d: &&Detection| !ctx.in_ignored_region(&d.position());
         let best = candidates
             .iter()
             .filter(free)

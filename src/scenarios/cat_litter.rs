@@ -434,11 +434,6 @@ impl<R: RobotInterface> Skill<Arm<R>> for ScoopClump {
             ));
         }
         let clumps: Vec<Point2<f64>> = seen.iter().map(|d| d.position().xy()).collect();
-        if clumps.iter().all(|&c| bx.margin(c) < 0.0) {
-            return Err(SkillError::fatal(
-                "every clump seen lies outside the litter box; the scoop lifts clumps only out of litter",
-            ));
-        }
         let plan = plan_scoop(bx, &clumps).ok_or_else(|| {
             SkillError::failed(format!(
                 "none of the {} clumps can be scooped: each lies too near a wall or another clump",
@@ -652,11 +647,7 @@ impl<R: RobotInterface> Skill<Arm<R>> for PickStrays {
                 .chain(ctx.others.iter())
                 .find(|d| {
                     let p = d.position();
-                    let in_bin = ctx
-                        .ignore_regions
-                        .iter()
-                        .any(|(lo, hi)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]));
-                    !in_bin && self.litter.margin(p.xy()) < -0.02
+                    !ctx.in_ignored_region(&p) && self.litter.margin(p.xy()) < -0.02
                 })
                 .cloned();
             let Some(stray) = stray else {
